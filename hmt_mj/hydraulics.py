@@ -1,0 +1,150 @@
+"""Clutch hydraulics: on/off valves, piston fill, pressure rise and dump, and the line supply.
+
+The model of one clutch (PHYSICS.md §1.6, §3.3; the paper's Figs 13–15):
+
+1. **Valve dead time.** A command edge switches the valve spool ``td_on`` (0.07 s) later when it
+   opens and ``td_off`` (0.02 s) later when it closes (paper). A newer edge cancels a pending one.
+2. **Fill.** With the spool open and the piston not yet at the kissing point, oil fills the
+   clearance volume at the rate that fills it in ``fill_time_s`` at the nominal line pressure,
+   scaled by sqrt(p_line/p_line,nom) (orifice flow). The piston pressure is the return spring's,
+   rising to ``kiss_pressure_pa``; the pack carries **no torque** before the kissing point.
+3. **Rise.** From the kissing point the pressure rises towards the line pressure with time
+   constant ``a_eng_s``.
+4. **Dump.** With the spool closed the pressure decays exponentially with time constant
+   ``a_dis_s`` (72.8 ms, derived in PHYSICS.md §1.6 from the paper's delays); below the kissing
+   pressure the piston retracts and the pack is open.
+
+Torque capacity of a clamped pack is N·μ·R_eff·A·P (PHYSICS.md eq. 22).
+
+The line: a charge pump on the input shaft delivers into the supply volume; a relief valve
+holds ``line_pressure_pa``; the filling clutches draw from it. The relief valve is stiff (a time
+constant of tens of µs), so the line pressure is advanced implicitly.
+
+Everything runs on plain floats once per plant period (1 ms): it is on the simulation's hot
+path.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from hmt_mj.params import ClutchParams, SupplyParams
+
+
+class ClutchHydraulics:
+    """The valves, pistons and pressures of a set of clutches sharing one supply line.
+
+    Parameters
+    ----------
+    clutch
+        Pack and valve parameters (one design for every clutch).
+    supply
+        Line supply parameters.
+    n
+        Number of clutches.
+    dt_s
+        Update period, s.
+    """
+
+    __slots__ = (
+        "n", "dt", "cmd", "spool", "_switch_at", "fill", "p", "p_line", "cap",
+        "_k_torque", "_p_kiss", "_fill_rate", "_p_nom", "_rise", "_dump", "_td_on", "_td_off",
+        "_v_fill", "_k_line", "_q_pump_per_rad", "_g_relief", "q_fill",
+    )
+
+    def __init__(self, clutch: ClutchParams, supply: SupplyParams, n: int, dt_s: float) -> None:
+        self.n = n
+        self.dt = dt_s
+        self._k_torque = clutch.torque_per_pa
+        self._p_kiss = clutch.kiss_pressure_pa
+        self._fill_rate = 1.0 / clutch.fill_time_s  # fraction of the fill volume per s
+        self._p_nom = supply.line_pressure_pa
+        self._rise = 1.0 - math.exp(-dt_s / clutch.a_eng_s)
+        self._dump = math.exp(-dt_s / clutch.a_dis_s)
+        self._td_on = clutch.td_on_s
+        self._td_off = clutch.td_off_s
+        self._v_fill = clutch.fill_volume_m3
+        self._k_line = supply.bulk_modulus_pa / supply.line_volume_m3
+        self._q_pump_per_rad = supply.pump_disp_m3_rad
+        self._g_relief = supply.relief_gain_m3_s_pa
+        self.cmd = [0] * n
+        self.spool = [0] * n
+        self._switch_at = [math.inf] * n
+        self.fill = [0.0] * n
+        self.p = [0.0] * n
+        self.cap = [0.0] * n
+        self.q_fill = 0.0
+        self.p_line = supply.line_pressure_pa
+
+    def set_engaged(self, engaged: Sequence[int]) -> None:
+        """Set the initial state: clutches with 1 are commanded, filled and at line pressure."""
+        for i, e in enumerate(engaged):
+            on = 1 if e else 0
+            self.cmd[i] = on
+            self.spool[i] = on
+            self._switch_at[i] = math.inf
+            self.fill[i] = float(on)
+            self.p[i] = self.p_line if on else 0.0
+            self.cap[i] = self._k_torque * self.p[i] if on else 0.0
+
+    def command(self, t_s: float, valves: Sequence[int]) -> None:
+        """Apply valve commands (0/1 per clutch) given at time ``t_s``."""
+        cmd = self.cmd
+        for i in range(self.n):
+            v = valves[i]
+            if v != cmd[i]:
+                cmd[i] = v
+                if v == self.spool[i]:
+                    self._switch_at[i] = math.inf  # edge cancelled before the spool moved
+                else:
+                    self._switch_at[i] = t_s + (self._td_on if v else self._td_off)
+
+    def step(self, t_s: float, w_pump_shaft_rad_s: float) -> None:
+        """Advance the valves, pistons and line by one period ending at ``t_s``.
+
+        Parameters
+        ----------
+        t_s
+            Time at the end of the period, s.
+        w_pump_shaft_rad_s
+            Speed of the shaft that drives the charge pump (the input shaft), rad/s.
+        """
+        dt = self.dt
+        p_line = self.p_line
+        p_kiss = self._p_kiss
+        q_fill = 0.0
+        fill_scale = self._fill_rate * math.sqrt(max(p_line, 0.0) / self._p_nom) * dt
+        p, fill, spool, cap, sw = self.p, self.fill, self.spool, self.cap, self._switch_at
+        k_t = self._k_torque
+        for i in range(self.n):
+            if t_s >= sw[i]:
+                spool[i] = self.cmd[i]
+                sw[i] = math.inf
+            if spool[i]:
+                f = fill[i]
+                if f < 1.0:
+                    df = fill_scale if f + fill_scale < 1.0 else 1.0 - f
+                    fill[i] = f + df
+                    q_fill += df * self._v_fill / dt
+                    p[i] = p_kiss * fill[i]
+                else:
+                    pi = p[i]
+                    p[i] = pi + (p_line - pi) * self._rise
+            else:
+                pi = p[i] * self._dump
+                p[i] = pi
+                if pi < p_kiss:
+                    fill[i] = pi / p_kiss if p_kiss > 0.0 else 0.0
+            cap[i] = k_t * p[i] if fill[i] >= 1.0 else 0.0
+        self.q_fill = q_fill
+        # Line pressure: pump flow in, fill flow out, relief above the set pressure (implicit).
+        q_net = self._q_pump_per_rad * abs(w_pump_shaft_rad_s) - q_fill
+        k = self._k_line * dt
+        p_set = self._p_nom
+        p_free = p_line + k * q_net
+        if p_free <= p_set:
+            p_new = p_free
+        else:
+            p_new = (p_line + k * (q_net + self._g_relief * p_set)) / (1.0 + k * self._g_relief)
+        self.p_line = p_new if p_new > 0.0 else 0.0

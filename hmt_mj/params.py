@@ -1,0 +1,459 @@
+"""The parameter set of the default rig: every physical number lives here once.
+
+Each subsystem is a frozen, keyword-only dataclass. Every field is declared with
+:func:`sourced`, which records its unit, where the value comes from and its physically valid
+range. Values are SI inside (rad/s, N·m, Pa, m³, m³/rad, s); the field name carries the unit.
+
+Sources are written as
+
+* ``paper``: stated in the source paper (doi 10.1177/1687814016676943), as listed in
+  ``PHYSICS.md`` §3.1;
+* ``PHYSICS.md §3.3/§4 (assumed)``: a proposed value; the paper does not give it;
+* ``derived: ...``: computed from other values, with the derivation.
+
+A TOML file overrides values by section and field name::
+
+    [clutch]
+    mu = 0.11
+
+    [hsu]
+    leakage_m3_s_pa = 4e-12
+
+An unknown section or key, a value of the wrong type or a physically invalid value is refused
+with an :class:`~hmt_mj.errors.InputError` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hmt_mj.errors import InputError
+from hmt_mj.units import BAR_TO_PA, CC_PER_REV_TO_M3_RAD, L_TO_M3, MM_TO_M
+
+PAPER = "paper (PHYSICS.md §3.1)"
+ASSUMED = "PHYSICS.md §3.3 (assumed)"
+
+
+def sourced(
+    default: Any,
+    source: str,
+    unit: str,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    integer: bool = False,
+) -> Any:
+    """Declare a parameter field with its unit, source and valid range.
+
+    Parameters
+    ----------
+    default
+        The default value (SI).
+    source
+        Where the value comes from.
+    unit
+        The SI unit of the value, ``"1"`` for dimensionless.
+    lo, hi
+        Inclusive bounds of the physically valid range (``None``: unbounded).
+    lo_open
+        Whether ``lo`` itself is excluded (a strictly positive quantity).
+    integer
+        Whether the value must be a whole number (a teeth count).
+    """
+    meta = {"source": source, "unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open,
+            "integer": integer}
+    if isinstance(default, (list, tuple)):
+        return field(default=tuple(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+class _Params:
+    """Validation shared by every parameter dataclass."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            _check_value(type(self).__name__, f, getattr(self, f.name))
+
+
+def _check_value(owner: str, f: dataclasses.Field[Any], value: Any) -> None:
+    meta = f.metadata
+    if not meta:
+        return
+    values = value if isinstance(value, tuple) else (value,)
+    for v in values:
+        where = f"{owner}.{f.name}"
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise InputError(f"{where}: expected a number, got {v!r}")
+        if not math.isfinite(v):
+            raise InputError(f"{where}: must be finite, got {v!r}")
+        if meta["integer"] and float(v) != int(v):
+            raise InputError(f"{where}: must be a whole number, got {v!r}")
+        lo, hi = meta["lo"], meta["hi"]
+        if lo is not None and (v < lo or (meta["lo_open"] and v == lo)):
+            rel = ">" if meta["lo_open"] else ">="
+            raise InputError(f"{where}: must be {rel} {lo} {meta['unit']}, got {v!r}")
+        if hi is not None and v > hi:
+            raise InputError(f"{where}: must be <= {hi} {meta['unit']}, got {v!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimParams(_Params):
+    """Numerical settings of the simulation."""
+
+    dt_s: float = sourced(
+        2.0e-4, "chosen: halving it changes output speed and torque by < 0.5 % "
+        "(tests/model/test_timestep.py)", "s", lo=1e-6, hi=1e-2)
+    plant_dt_s: float = sourced(
+        1.0e-3, "chosen: update period of the Python-side plant (clutch hydraulics, swash-plate "
+        "servo), a whole multiple of dt_s; PHYSICS.md §3.3 proposes 1 ms for the plant", "s",
+        lo=1e-6, hi=1e-1)
+    constraint_tc_steps: float = sourced(
+        2.0, "MUJOCO_NOTES.md: solref time constant of 2·dt (the smallest MuJoCo accepts)", "1",
+        lo=2.0, hi=100.0)
+    constraint_impedance: float = sourced(
+        0.9999, "MUJOCO_NOTES.md: solimp 0.9999 holds gear ratios to ~1e-8", "1", lo=0.9, hi=0.99999)
+
+
+@dataclass(frozen=True, kw_only=True)
+class GearParams(_Params):
+    """Teeth counts and fixed ratios of the gear train (PHYSICS.md §1.2, §3.3, §4).
+
+    Ratios ``i_range*`` are clutch-shaft speed ÷ sub-shift output speed; ``i_ep`` is pump speed ÷
+    input speed and ``i_mr`` ring speed ÷ motor speed.
+    """
+
+    z_s1: int = sourced(40, ASSUMED, "1", lo=1, integer=True)
+    z_p1: int = sourced(20, ASSUMED, "1", lo=1, integer=True)
+    z_r: int = sourced(80, ASSUMED, "1", lo=1, integer=True)
+    z_s2: int = sourced(30, ASSUMED, "1", lo=1, integer=True)
+    z_p2: int = sourced(30, ASSUMED, "1", lo=1, integer=True)
+    i_ep: float = sourced(1.25, ASSUMED + ": 2000 r/min engine -> 2500 r/min pump", "1",
+                          lo=0.0, lo_open=True)
+    i_mr: float = sourced(
+        -0.5 / (0.87 * 1.25),
+        "derived: carrier at rest at istroke 0.87 (paper) needs w_R = -(z_s1/z_r)·w_e = "
+        "i_mr·0.87·i_ep·w_e, so i_mr = -0.5/(0.87·1.25) = -0.4598 (PHYSICS.md §3.3)", "1")
+    i_range1: float = sourced(1.619, "PHYSICS.md §3.3/§4 (assumed; SR 0.0171 at -0.72)", "1",
+                              lo=0.0, lo_open=True)
+    i_range2: float = sourced(3.697, "PHYSICS.md §3.3/§4 (assumed; line 2 meets line 1 at -0.72)",
+                              "1", lo=0.0, lo_open=True)
+    i_range3: float = sourced(0.709, "PHYSICS.md §3.3/§4 (assumed; line 3 meets line 2 at +0.03)",
+                              "1", lo=0.0, lo_open=True)
+    i_range4: float = sourced(1.619, "PHYSICS.md §3.3/§4 (assumed; same step as 1-2)", "1",
+                              lo=0.0, lo_open=True)
+
+    @property
+    def a(self) -> float:
+        """Lever position of the ring, Z_S1/Z_R (PHYSICS.md §1.2)."""
+        return self.z_s1 / self.z_r
+
+    @property
+    def q(self) -> float:
+        """Lever position of S2, Z_S1·Z_P2/(Z_P1·Z_S2) (PHYSICS.md §1.2)."""
+        return self.z_s1 * self.z_p2 / (self.z_p1 * self.z_s2)
+
+    def i_range(self, k: int) -> float:
+        """Ratio of range ``k`` (1–4): clutch-shaft speed ÷ sub-shift output speed."""
+        if k not in (1, 2, 3, 4):
+            raise InputError(f"range: must be 1, 2, 3 or 4, got {k!r}")
+        return (self.i_range1, self.i_range2, self.i_range3, self.i_range4)[k - 1]
+
+
+@dataclass(frozen=True, kw_only=True)
+class InertiaParams(_Params):
+    """Rotational inertias of the shafts, each about its own axis (assumed; PHYSICS.md §3.2 says
+    the paper gives none). The vehicle's inertia is in :class:`VehicleParams`."""
+
+    input_kgm2: float = sourced(0.40, ASSUMED + ": traction-motor rotor plus input shaft",
+                                "kg·m²", lo=0.0, lo_open=True)
+    pump_kgm2: float = sourced(0.010, ASSUMED + ": 45 cm³/rev axial piston unit", "kg·m²",
+                               lo=0.0, lo_open=True)
+    motor_kgm2: float = sourced(0.010, ASSUMED + ": 45 cm³/rev axial piston unit", "kg·m²",
+                                lo=0.0, lo_open=True)
+    ring_kgm2: float = sourced(0.060, ASSUMED, "kg·m²", lo=0.0, lo_open=True)
+    sun1_kgm2: float = sourced(0.015, ASSUMED, "kg·m²", lo=0.0, lo_open=True)
+    carrier_kgm2: float = sourced(0.080, ASSUMED + ": carrier with stepped pinions", "kg·m²",
+                                  lo=0.0, lo_open=True)
+    sun2_kgm2: float = sourced(0.012, ASSUMED, "kg·m²", lo=0.0, lo_open=True)
+    odd_shaft_kgm2: float = sourced(0.030, ASSUMED + ": CL1/CL3 shaft with clutch drums",
+                                    "kg·m²", lo=0.0, lo_open=True)
+    even_shaft_kgm2: float = sourced(0.030, ASSUMED + ": CL2/CL4 shaft with clutch drums",
+                                     "kg·m²", lo=0.0, lo_open=True)
+    subshift_out_kgm2: float = sourced(0.050, ASSUMED + ": sub-shift output with range gears",
+                                       "kg·m²", lo=0.0, lo_open=True)
+    hmt_out_kgm2: float = sourced(0.030, ASSUMED + ": HMT output shaft to the dynamometer",
+                                  "kg·m²", lo=0.0, lo_open=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class HsuParams(_Params):
+    """Hydrostatic unit: variable pump, fixed motor, one high-pressure line (PHYSICS.md §1.1)."""
+
+    disp_pump_max_m3_rad: float = sourced(
+        45.0 * CC_PER_REV_TO_M3_RAD, ASSUMED + ": 45 cm³/rev", "m³/rad", lo=0.0, lo_open=True)
+    disp_motor_m3_rad: float = sourced(
+        45.0 * CC_PER_REV_TO_M3_RAD, ASSUMED + ": 45 cm³/rev, D_p,max = D_m since the pump-to-"
+        "motor speed ratio spans ±1 (paper)", "m³/rad", lo=0.0, lo_open=True)
+    line_volume_m3: float = sourced(0.1 * L_TO_M3, ASSUMED + ": 0.1 L, short lines of an "
+                                    "integrated HSU", "m³", lo=0.0, lo_open=True)
+    bulk_modulus_pa: float = sourced(1.2e9, ASSUMED + ": effective bulk modulus 1.2 GPa", "Pa",
+                                     lo=0.0, lo_open=True)
+    leakage_m3_s_pa: float = sourced(3.0e-12, ASSUMED + ": about 5 % leakage at 300 bar",
+                                     "m³/(s·Pa)", lo=0.0)
+    relief_pa: float = sourced(450.0 * BAR_TO_PA, "assumed: HSU high-pressure relief valve 450 bar",
+                               "Pa", lo=0.0, lo_open=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SwashParams(_Params):
+    """Swash-plate servo and its hysteresis (PHYSICS.md §1.4, §2.6).
+
+    The modified Prandtl–Ishlinskii model maps the normalised valve command ``u`` to a static
+    stroke; a second-order servo lag follows it.
+    """
+
+    servo_wn_rad_s: float = sourced(
+        2.0 * math.pi * 6.0, "assumed: spring-centred servo piston, bandwidth about 6 Hz "
+        "(PHYSICS.md §1.4 gives no time constant)", "rad/s", lo=0.0, lo_open=True)
+    servo_zeta: float = sourced(0.8, "assumed: well-damped servo (PHYSICS.md §1.4)", "1",
+                                lo=0.0, lo_open=True)
+    mpi_r: tuple[float, ...] = sourced(
+        (0.0, 0.01, 0.02, 0.03, 0.04), "PHYSICS.md §2.6 paper-like set (assumed)", "1", lo=0.0)
+    mpi_w_h: tuple[float, ...] = sourced(
+        (0.05, 0.10, 0.35, 0.35, 0.15), "PHYSICS.md §2.6 paper-like set (assumed)", "1")
+    mpi_d: tuple[float, ...] = sourced(
+        (-0.9, -0.012, 0.0, 0.012, 0.9), "PHYSICS.md §2.6 paper-like set (assumed)", "1")
+    mpi_w_s: tuple[float, ...] = sourced(
+        (-0.05, 0.85, 0.15, 0.85, -0.05), "PHYSICS.md §2.6 paper-like set (assumed)", "1")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if len(self.mpi_r) != len(self.mpi_w_h):
+            raise InputError("swash.mpi_w_h: needs one weight per play threshold in swash.mpi_r")
+        if len(self.mpi_d) != len(self.mpi_w_s):
+            raise InputError("swash.mpi_w_s: needs one weight per dead-zone threshold in "
+                             "swash.mpi_d")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ClutchParams(_Params):
+    """Wet multi-plate clutch pack and its on/off valve (PHYSICS.md §1.6, §3.3).
+
+    One pack design serves CL1–CL4 and FOR/REV. Torque capacity once the pack is clamped is
+    N·μ·R_eff·A·P (PHYSICS.md eq. 22).
+    """
+
+    faces: int = sourced(8, ASSUMED, "1", lo=1, integer=True)
+    mu: float = sourced(0.10, ASSUMED + ": wet friction coefficient in oil", "1",
+                        lo=0.0, lo_open=True, hi=1.0)
+    r_outer_m: float = sourced(85.0 * MM_TO_M, ASSUMED, "m", lo=0.0, lo_open=True)
+    r_inner_m: float = sourced(65.0 * MM_TO_M, ASSUMED, "m", lo=0.0, lo_open=True)
+    piston_area_m2: float = sourced(
+        math.pi * (0.090**2 - 0.060**2), ASSUMED + ": piston 90/60 mm, 141 cm²", "m²",
+        lo=0.0, lo_open=True)
+    kiss_pressure_pa: float = sourced(0.8 * BAR_TO_PA, ASSUMED + ": return spring preload "
+                                      "0.6-1.0 bar", "Pa", lo=0.0)
+    clearance_m: float = sourced(1.75 * MM_TO_M, ASSUMED + ": pack clearance 1.5-2 mm, fill "
+                                 "volume about 25 cm³", "m", lo=0.0, lo_open=True)
+    td_on_s: float = sourced(0.07, PAPER + ": on-coming valve delay (piston fill start)", "s",
+                             lo=0.0)
+    td_off_s: float = sourced(0.02, PAPER + ": off-going valve delay", "s", lo=0.0)
+    fill_time_s: float = sourced(
+        0.2666, "derived: kissing point t_S = 0.3366 s after the command (PHYSICS.md §1.6, from "
+        "the paper's t_delay pair) minus td_on 0.07 s", "s", lo=0.0, lo_open=True)
+    a_dis_s: float = sourced(0.0728, "derived: PHYSICS.md §1.6, 0.08 s / ln 3 from the paper's "
+                             "t_delay pair", "s", lo=0.0, lo_open=True)
+    a_eng_s: float = sourced(0.050, ASSUMED + ": engagement pressure rise time constant", "s",
+                             lo=0.0, lo_open=True)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.r_inner_m >= self.r_outer_m:
+            raise InputError("clutch.r_inner_m: must be smaller than clutch.r_outer_m")
+
+    @property
+    def r_eff_m(self) -> float:
+        """Effective friction radius 2(Ro³−Ri³)/(3(Ro²−Ri²)), uniform pressure (PHYSICS §1.6)."""
+        ro, ri = self.r_outer_m, self.r_inner_m
+        return 2.0 * (ro**3 - ri**3) / (3.0 * (ro**2 - ri**2))
+
+    @property
+    def fill_volume_m3(self) -> float:
+        """Oil volume that fills the piston up to the kissing point, clearance·A, in m³."""
+        return self.clearance_m * self.piston_area_m2
+
+    @property
+    def torque_per_pa(self) -> float:
+        """Torque capacity per Pa of clamp pressure, N·μ·R_eff·A, in N·m/Pa."""
+        return self.faces * self.mu * self.r_eff_m * self.piston_area_m2
+
+
+@dataclass(frozen=True, kw_only=True)
+class SupplyParams(_Params):
+    """Clutch supply: a charge pump on the input shaft, a line volume and a relief valve."""
+
+    line_pressure_pa: float = sourced(20.0 * BAR_TO_PA, PAPER + ": line pressure 20 bar", "Pa",
+                                      lo=0.0, lo_open=True)
+    pump_disp_m3_rad: float = sourced(
+        16.0 * CC_PER_REV_TO_M3_RAD, "assumed: 16 cm³/rev charge pump on the input shaft", "m³/rad",
+        lo=0.0, lo_open=True)
+    line_volume_m3: float = sourced(0.5 * L_TO_M3, "assumed: 0.5 L of clutch supply lines",
+                                    "m³", lo=0.0, lo_open=True)
+    bulk_modulus_pa: float = sourced(1.0e9, "assumed: effective bulk modulus of the supply with "
+                                     "some air", "Pa", lo=0.0, lo_open=True)
+    relief_gain_m3_s_pa: float = sourced(
+        2.0e-8, "assumed: relief-valve flow gain above its cracking pressure", "m³/(s·Pa)",
+        lo=0.0, lo_open=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DriveParams(_Params):
+    """The bench's traction motor: a speed loop with finite torque on the input shaft."""
+
+    speed_gain_nm_s_rad: float = sourced(
+        400.0, "assumed: stiff speed loop, about 2.5 r/min droop at 100 N·m", "N·m·s/rad",
+        lo=0.0, lo_open=True)
+    torque_limit_nm: float = sourced(1500.0, "assumed: traction motor peak torque", "N·m",
+                                     lo=0.0, lo_open=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleParams(_Params):
+    """The tractor the dynamometer emulates (PHYSICS.md §1.1 eq. 5, §3.3)."""
+
+    mass_kg: float = sourced(3500.0, ASSUMED, "kg", lo=0.0, lo_open=True)
+    tire_radius_m: float = sourced(0.75, ASSUMED, "m", lo=0.0, lo_open=True)
+    final_drive_ratio: float = sourced(22.0, ASSUMED + ": i_FOR·i_RGs, bevel and final drive",
+                                       "1", lo=0.0, lo_open=True)
+    wheel_inertia_kgm2: float = sourced(0.0, "assumed: included in the mass", "kg·m²", lo=0.0)
+
+    @property
+    def inertia_at_output_kgm2(self) -> float:
+        """Vehicle inertia referred to the HMT output, (J_wh + m·R²)/i², in kg·m².
+
+        With the defaults this is 4.068 kg·m², the value the bench runs declare.
+        """
+        return (self.wheel_inertia_kgm2 + self.mass_kg * self.tire_radius_m**2) / (
+            self.final_drive_ratio**2)
+
+    def speed_kmh(self, w_out_rad_s: Any) -> Any:
+        """Vehicle speed in km/h from the HMT output speed in rad/s."""
+        return w_out_rad_s / self.final_drive_ratio * self.tire_radius_m * 3.6
+
+
+@dataclass(frozen=True, kw_only=True)
+class Params:
+    """The complete, resolved parameter set of one rig."""
+
+    sim: SimParams = field(default_factory=SimParams)
+    gears: GearParams = field(default_factory=GearParams)
+    inertia: InertiaParams = field(default_factory=InertiaParams)
+    hsu: HsuParams = field(default_factory=HsuParams)
+    swash: SwashParams = field(default_factory=SwashParams)
+    clutch: ClutchParams = field(default_factory=ClutchParams)
+    supply: SupplyParams = field(default_factory=SupplyParams)
+    drive: DriveParams = field(default_factory=DriveParams)
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+
+    def replace(self, overrides: dict[str, dict[str, Any]], *, origin: str = "overrides") -> Params:
+        """Return a copy with ``{section: {field: value}}`` applied, validated.
+
+        Parameters
+        ----------
+        overrides
+            Values by section and field name, SI units.
+        origin
+            Name of where the overrides came from, used in error messages (a file name).
+        """
+        if not isinstance(overrides, dict):
+            raise InputError(f"{origin}: expected a table of sections, got {type(overrides)}")
+        sections = {f.name: f for f in dataclasses.fields(self)}
+        new: dict[str, Any] = {}
+        for sec_name, values in overrides.items():
+            if sec_name not in sections:
+                raise InputError(f"{origin}: unknown section [{sec_name}]; known: "
+                                 f"{', '.join(sections)}")
+            if not isinstance(values, dict):
+                raise InputError(f"{origin}: [{sec_name}] must be a table of key = value")
+            current = getattr(self, sec_name)
+            fields = {f.name: f for f in dataclasses.fields(current)}
+            kwargs: dict[str, Any] = {}
+            for key, value in values.items():
+                where = f"{origin}: {sec_name}.{key}"
+                if key not in fields:
+                    raise InputError(f"{where}: unknown key; known keys of [{sec_name}]: "
+                                     f"{', '.join(fields)}")
+                default = getattr(current, key)
+                kwargs[key] = _coerce(where, default, value)
+            try:
+                new[sec_name] = dataclasses.replace(current, **kwargs)
+            except InputError as exc:
+                raise InputError(f"{origin}: {sec_name}.{str(exc).split('.', 1)[-1]}") from None
+        return dataclasses.replace(self, **new)
+
+    def to_dict(self) -> dict[str, dict[str, dict[str, Any]]]:
+        """Every parameter with its value, unit and source, by section."""
+        out: dict[str, dict[str, dict[str, Any]]] = {}
+        for sec in dataclasses.fields(self):
+            obj = getattr(self, sec.name)
+            out[sec.name] = {
+                f.name: {"value": list(v) if isinstance(v := getattr(obj, f.name), tuple) else v,
+                         "unit": f.metadata["unit"], "source": f.metadata["source"]}
+                for f in dataclasses.fields(obj)
+            }
+        return out
+
+
+def _coerce(where: str, default: Any, value: Any) -> Any:
+    """Check a TOML value against the type of the default it replaces."""
+    if isinstance(default, tuple):
+        if not isinstance(value, list) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            raise InputError(f"{where}: expected an array of numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"{where}: expected a number, got {type(value).__name__} {value!r}")
+    if isinstance(default, int) and not isinstance(default, bool):
+        if float(value) != int(value):
+            raise InputError(f"{where}: must be a whole number, got {value!r}")
+        return int(value)
+    return float(value)
+
+
+def load_params(path: str | Path | None = None, base: Params | None = None) -> Params:
+    """Resolve the parameter set: the defaults, overridden by a TOML file if given.
+
+    Parameters
+    ----------
+    path
+        A TOML file of overrides, or ``None`` for the defaults.
+    base
+        The set to override (default: the default rig).
+
+    Raises
+    ------
+    InputError
+        If the file is missing, is not valid TOML, or holds an unknown section or key, a value
+        of the wrong type or a physically invalid value. The message names the file and key.
+    """
+    base = base or Params()
+    if path is None:
+        return base
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read parameter file ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML ({exc})") from None
+    return base.replace(data, origin=str(path))
+
+

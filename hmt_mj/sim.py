@@ -1,0 +1,322 @@
+"""The simulation loop: MuJoCo steps the drivetrain, Python runs the plant and the controller.
+
+Per plant period (``SimParams.plant_dt_s``, 1 ms):
+
+1. every ``controller.period_s`` the controller reads an :class:`~hmt_mj.interface.Observation`
+   and returns a :class:`~hmt_mj.interface.Command`;
+2. the swash plate advances (valve command → hysteresis → servo) and sets the HSU stroke;
+3. the clutch hydraulics advance and set every clutch's torque capacity;
+4. the bench's set points are written (input speed to the traction motor, load torque to the
+   dynamometer);
+5. MuJoCo takes ``plant_dt_s / dt_s`` steps in one ``mj_step(nstep=...)`` call (no Python
+   inside);
+6. one row of signals is recorded.
+
+A run that MuJoCo reset (its time no longer advancing as expected) or that raised any MuJoCo
+warning raises :class:`~hmt_mj.errors.SimulationError`: it is never returned as a result.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from hmt_mj.clutch import ClutchBank
+from hmt_mj.errors import InputError, SimulationError
+from hmt_mj.hydraulics import ClutchHydraulics
+from hmt_mj.interface import CLUTCH_NAMES, Command, Controller, Observation
+from hmt_mj.kinematics import shaft_speeds
+from hmt_mj.model import CLUTCHES, SHAFTS, HmtModel, HsuCoupling, clutch_ratio, speeds_to_qvel
+from hmt_mj.result import RunResult
+from hmt_mj.swash import SwashPlate
+
+Profile = float | Callable[[np.ndarray], np.ndarray] | np.ndarray
+"""A bench set point: a constant, a function of the time array, or an array on the plant grid."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class InitialState:
+    """The rig's state at t = 0.
+
+    Parameters
+    ----------
+    range
+        Engaged range clutch 1–4, or 0 for none.
+    direction
+        +1 forward (FOR engaged), -1 reverse (REV), 0 neutral.
+    istroke
+        Stroke, dimensionless.
+    """
+
+    range: int = 0
+    direction: int = 1
+    istroke: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.range not in (0, 1, 2, 3, 4):
+            raise InputError(f"initial.range: must be 0-4, got {self.range!r}")
+        if self.direction not in (-1, 0, 1):
+            raise InputError(f"initial.direction: must be +1, -1 or 0, got {self.direction!r}")
+        if not -1.0 <= self.istroke <= 1.0:
+            raise InputError(f"initial.istroke: must be in [-1, 1], got {self.istroke!r}")
+
+    def engaged(self) -> list[int]:
+        """Valve states (0/1) of CL1–CL4, FOR, REV in this state."""
+        v = [0] * len(CLUTCHES)
+        if self.range:
+            v[self.range - 1] = 1
+        if self.direction == 1:
+            v[4] = 1
+        elif self.direction == -1:
+            v[5] = 1
+        return v
+
+
+def check_warnings(data: mujoco.MjData) -> None:
+    """Raise :class:`SimulationError` if MuJoCo raised any warning (it resets silently)."""
+    for i in range(len(data.warning)):
+        w = data.warning[i]
+        if w.number > 0:
+            name = mujoco.mjtWarning(i).name
+            raise SimulationError(f"MuJoCo warning {name} ({w.number}x, info {w.lastinfo}) "
+                                  f"at t = {data.time:.6f} s: the run is not a result")
+
+
+def _profile(value: Profile, t: np.ndarray, name: str) -> np.ndarray:
+    if callable(value):
+        out = np.asarray(value(t), dtype=float)
+    elif np.ndim(value) == 0:
+        out = np.full(t.shape, float(value))  # type: ignore[arg-type]
+    else:
+        out = np.asarray(value, dtype=float)
+    if out.shape != t.shape:
+        raise InputError(f"{name}: expected {t.shape[0]} samples on the plant grid, got "
+                         f"{out.shape}")
+    if not np.all(np.isfinite(out)):
+        raise InputError(f"{name}: contains NaN or infinite values")
+    return out
+
+
+def _steady_state(hm: HmtModel, data: mujoco.MjData, hsu: HsuCoupling, init: InitialState,
+                  istroke: float, w_in_target: float, tq_load: float,
+                  caps: Sequence[float]) -> None:
+    """Put the rig in steady state: consistent speeds, the static HSU pressure and drive torque.
+
+    Accelerations are affine in the HSU pressure and the input torque, so two unknowns are
+    solved from three ``mj_forward`` evaluations so that the input and output accelerate
+    neither. The input starts at the speed-loop droop that produces that torque.
+    """
+    m = hm.model
+    p = hm.params
+    mujoco.mj_resetData(m, data)
+    m.tendon_frictionloss[list(hm.ids.clutch_tendon)] = caps
+    d_in, d_out = hm.ids.dof["input"], hm.ids.dof["vehicle"]
+    dp, tq_in = 0.0, 0.0
+    kv = p.drive.speed_gain_nm_s_rad
+    for _ in range(3):
+        w_in = w_in_target - tq_in / kv
+        slip = p.hsu.leakage_m3_s_pa * dp / p.hsu.disp_motor_m3_rad
+        sp = shaft_speeds(p, w_in, istroke, init.range, init.direction, slip)
+        data.qvel[:] = speeds_to_qvel(hm, sp)
+        data.qvel[hm.ids.leak_dof] = p.hsu.leakage_m3_s_pa * dp * 1e6  # cm³/s
+        if init.range == 0 or init.direction == 0:
+            break
+        data.ctrl[hm.ids.drive] = w_in  # zero speed error: the actuator adds nothing
+        data.ctrl[hm.ids.dyno] = tq_load
+        acc = []
+        for trial_dp, trial_tq in ((0.0, 0.0), (1e6, 0.0), (0.0, 100.0)):
+            hsu.set_pressure(data, trial_dp)
+            data.qfrc_applied[d_in] = trial_tq
+            mujoco.mj_forward(m, data)
+            acc.append((data.qacc[d_in], data.qacc[d_out]))
+        data.qfrc_applied[d_in] = 0.0
+        a0 = np.array(acc[0])
+        jac = np.column_stack([(np.array(acc[1]) - a0) / 1e6, (np.array(acc[2]) - a0) / 100.0])
+        dp, tq_in = np.linalg.solve(jac, -a0)
+    hsu.set_pressure(data, float(dp))
+    data.ctrl[hm.ids.drive] = w_in_target
+
+
+class _Recorder:
+    """Preallocated columns filled one row per plant period."""
+
+    SCALARS = ("istroke", "u_stroke", "istroke_cmd", "p_hsu_pa", "p_line_pa", "tq_out_nm",
+               "tq_in_nm", "tq_load_nm", "w_in_target_rad_s", "ctrl_state")
+
+    def __init__(self, n: int, nv: int) -> None:
+        nc = len(CLUTCHES)
+        self.qvel = np.empty((n, nv))
+        self.scalars = np.empty((n, len(self.SCALARS)))
+        self.p_cl = np.empty((n, nc))
+        self.cap = np.empty((n, nc))
+        self.tq_cl = np.empty((n, nc))
+        self.cmd = np.empty((n, nc))
+
+
+def simulate(
+    hm: HmtModel,
+    controller: Controller,
+    *,
+    duration_s: float,
+    initial: InitialState,
+    w_in_rad_s: Profile,
+    tq_load_nm: Profile,
+    v_target_kmh: Profile | None = None,
+    name: str = "run",
+    meta: dict[str, Any] | None = None,
+) -> RunResult:
+    """Run one simulation and return its signals.
+
+    Parameters
+    ----------
+    hm
+        The compiled model (its ``tendon_frictionloss``, ``wrap_prm`` and spring rest length are
+        written during the run: one model per concurrent run).
+    controller
+        The TCU; its ``period_s`` must be a whole multiple of the plant period.
+    duration_s
+        Simulated time, s.
+    initial
+        The state at t = 0 (steady state at the initial set points).
+    w_in_rad_s, tq_load_nm
+        Bench set points: input speed (traction motor) and load torque (dynamometer).
+    v_target_kmh
+        Optional target vehicle speed handed to the controller.
+    name
+        Scenario name, stored in the result's metadata.
+    meta
+        Extra metadata for the result.
+
+    Raises
+    ------
+    SimulationError
+        If MuJoCo warned or reset the simulation.
+    """
+    p = hm.params
+    m = hm.model
+    dt = p.sim.dt_s
+    plant_dt = p.sim.plant_dt_s
+    n_sub = round(plant_dt / dt)
+    if n_sub < 1 or abs(n_sub * dt - plant_dt) > 1e-9 * plant_dt:
+        raise InputError(f"sim.plant_dt_s: {plant_dt} s is not a whole multiple of sim.dt_s "
+                         f"{dt} s")
+    n_ctrl = round(controller.period_s / plant_dt)
+    if n_ctrl < 1 or abs(n_ctrl * plant_dt - controller.period_s) > 1e-9 * plant_dt:
+        raise InputError(f"controller.period_s: {controller.period_s} s is not a whole multiple "
+                         f"of the plant period {plant_dt} s")
+    if not duration_s > 0.0:
+        raise InputError(f"duration_s: must be > 0, got {duration_s}")
+    n = round(duration_s / plant_dt) + 1
+    t_grid = np.arange(n) * plant_dt
+    w_in_set = _profile(w_in_rad_s, t_grid, "w_in_rad_s")
+    load_set = _profile(tq_load_nm, t_grid, "tq_load_nm")
+    v_target = (_profile(v_target_kmh, t_grid, "v_target_kmh") if v_target_kmh is not None
+                else np.full(n, math.nan))
+
+    data = mujoco.MjData(m)
+    swash = SwashPlate(p.swash, plant_dt, initial.istroke)
+    hsu = HsuCoupling(hm, data, swash.x)
+    hyd = ClutchHydraulics(p.clutch, p.supply, len(CLUTCHES), plant_dt)
+    hyd.p_line = p.supply.line_pressure_pa + p.supply.pump_disp_m3_rad * float(w_in_set[0]) / (
+        p.supply.relief_gain_m3_s_pa)
+    hyd.set_engaged(initial.engaged())
+    _steady_state(hm, data, hsu, initial, swash.x, float(w_in_set[0]), float(load_set[0]),
+                  hyd.cap)
+
+    bank = ClutchBank(m, data, CLUTCHES)
+    controller.reset()
+    obs = Observation()
+    rec = _Recorder(n, m.nv)
+    ids = hm.ids
+    d_veh = ids.dof["vehicle"]
+    d_in, d_out, d_mot = ids.dof["input"], ids.dof["hmt_out"], ids.dof["motor"]
+    j_veh = p.vehicle.inertia_at_output_kgm2
+    act_drive, act_dyno = ids.drive, ids.dyno
+    qvel, qacc, ctrl, act_force = data.qvel, data.qacc, data.ctrl, data.actuator_force
+    cmd: Command = Command(swash.u, initial.engaged())
+    hyd.command(0.0, cmd.valves)
+    mujoco.mj_forward(m, data)
+    mstep = mujoco.mj_step
+    t0_wall = time.perf_counter()
+    cap = hyd.cap
+    tq_out = float(load_set[0])
+    for i in range(n):
+        t = i * plant_dt
+        w_in = qvel[d_in]
+        if i % n_ctrl == 0:
+            obs.t_s = t
+            obs.w_in_rad_s = w_in
+            obs.w_out_rad_s = qvel[d_out]
+            obs.w_motor_rad_s = qvel[d_mot]
+            obs.istroke = swash.x
+            obs.p_hsu_pa = hsu.pressure_pa(data)
+            obs.p_line_pa = hyd.p_line
+            obs.p_clutch_pa = list(hyd.p)
+            obs.tq_out_nm = tq_out
+            obs.tq_in_nm = act_force[act_drive]
+            obs.tq_load_nm = load_set[i]
+            obs.v_target_kmh = v_target[i]
+            cmd = controller.step(t, obs)
+            hyd.command(t, cmd.valves)
+        # record the state at t (before advancing)
+        rec.qvel[i] = qvel
+        rec.scalars[i] = (swash.x, cmd.u_stroke, cmd.istroke_cmd, hsu.pressure_pa(data),
+                          hyd.p_line, tq_out, act_force[act_drive], load_set[i], w_in_set[i],
+                          cmd.state)
+        rec.p_cl[i] = hyd.p
+        rec.cap[i] = cap
+        rec.tq_cl[i] = bank._torque
+        rec.cmd[i] = cmd.valves
+        if i == n - 1:
+            break
+        # advance the plant over [t, t + plant_dt]
+        hsu.set_stroke(data, swash.step(cmd.u_stroke))
+        hyd.step(t + plant_dt, w_in)
+        bank.set_capacity(cap)
+        ctrl[act_drive] = w_in_set[i + 1]
+        ctrl[act_dyno] = load_set[i + 1]
+        mstep(m, data, n_sub)
+        bank.observe()
+        tq_out = j_veh * qacc[d_veh] + load_set[i + 1]
+        if abs(data.time - (t + plant_dt)) > 0.5 * dt:
+            check_warnings(data)
+            raise SimulationError(f"MuJoCo reset the simulation at t = {t:.6f} s "
+                                  f"(time is now {data.time:.6f} s)")
+        if i % 256 == 0:
+            check_warnings(data)
+    check_warnings(data)
+    wall_s = time.perf_counter() - t0_wall
+    return _assemble(hm, rec, t_grid, name, wall_s, initial, meta or {})
+
+
+def _assemble(hm: HmtModel, rec: _Recorder, t: np.ndarray, name: str, wall_s: float,
+              initial: InitialState, meta: dict[str, Any]) -> RunResult:
+    p = hm.params
+    sig: dict[str, np.ndarray] = {"time_s": t}
+    for shaft in SHAFTS:
+        sig[f"w_{shaft}_rad_s"] = rec.qvel[:, hm.ids.dof[shaft]].copy()
+    sig["w_out_rad_s"] = sig["w_hmt_out_rad_s"]
+    for k, key in enumerate(_Recorder.SCALARS):
+        sig[key] = rec.scalars[:, k].copy()
+    for c, cname in enumerate(CLUTCH_NAMES):
+        low = cname.lower()
+        sig[f"p_{low}_pa"] = rec.p_cl[:, c].copy()
+        sig[f"cap_{low}_nm"] = rec.cap[:, c].copy()
+        sig[f"tq_{low}_nm"] = rec.tq_cl[:, c].copy()
+        sig[f"cmd_{low}"] = rec.cmd[:, c].copy()
+        ja, jb, ratio = clutch_ratio(p, cname)
+        sig[f"slip_{low}_rad_s"] = (rec.qvel[:, hm.ids.dof[ja]]
+                                    - ratio * rec.qvel[:, hm.ids.dof[jb]])
+    sig["v_vehicle_kmh"] = p.vehicle.speed_kmh(sig["w_vehicle_rad_s"])
+    meta = {"scenario": name, "wall_time_s": wall_s, "dt_s": p.sim.dt_s,
+            "plant_dt_s": p.sim.plant_dt_s,
+            "initial": {"range": initial.range, "direction": initial.direction,
+                        "istroke": initial.istroke},
+            "params": p.to_dict(), **meta}
+    return RunResult(sig, meta)
