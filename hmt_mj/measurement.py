@@ -463,7 +463,7 @@ def _check_samples(
         if bad.any():
             i = int(np.argmax(bad))
             raise InputError(
-                f"{label}: column {shown!r}: {a[i]!r} at {at(i)}; values must be finite"
+                f"{label}: column {shown!r}: {_fmt(a[i])} at {at(i)}; values must be finite"
             )
 
     bad_finite(t_shown, t, row)
@@ -843,10 +843,8 @@ def _read_csv(path: Path) -> _Table:
         if pos >= 0:
             line = data.count(b"\n", 0, pos) + 2
             raise InputError(f"{label}: line {line} is empty; blank lines are not allowed")
-    if data.startswith(b"#") or b"\n#" in data:
-        pos = 0 if data.startswith(b"#") else data.index(b"\n#") + 1
-        line = data.count(b"\n", 0, pos) + 1
-        raise InputError(f"{label}: line {line} is a '#' comment line; the format allows none")
+    if data.startswith(b"#"):
+        raise InputError(f"{label}: line 1 is a '#' comment line; the format allows none")
     end = data.find(b"\n")
     header_bytes = data if end < 0 else data[:end]
     try:
@@ -860,6 +858,12 @@ def _read_csv(path: Path) -> _Table:
             "separates columns with ','"
         )
     specs, unknown = _check_names(label, names)
+    if b"\n#" in data:
+        line = data.count(b"\n", 0, data.index(b"\n#") + 1) + 1
+        raise InputError(
+            f"{label}: line {line} starts with '#' (column {names[0]!r}): '#' comment lines "
+            "are not allowed"
+        )
     body = data.rstrip(b"\r\n") + b"\n"
     try:
         table = pacsv.read_csv(
@@ -1148,7 +1152,18 @@ def load_run(path: str | os.PathLike[str]) -> MeasuredRun:
         sample_rate_hz=description.sample_rate_hz,
         rate_label=str(json_path),
     )
-    channels = {spec.si_name: a * spec.factor if spec.factor != 1.0 else a for spec, _n, a in known}
+    channels: dict[str, NDArray[np.float64]] = {}
+    for spec, n, a in known:
+        with np.errstate(over="ignore"):
+            si = a * spec.factor if spec.factor != 1.0 else a
+        over = ~np.isfinite(si)
+        if over.any():
+            i = int(np.argmax(over))
+            raise InputError(
+                f"{label}: column {n!r}: {_fmt(a[i])} {spec.file_unit} at {row(i)} overflows "
+                f"when converted to {spec.si_unit}"
+            )
+        channels[spec.si_name] = si
     unknown = {
         n: a for n, a, s in zip(table.names, table.arrays, table.specs, strict=True) if s is None
     }
@@ -1178,7 +1193,8 @@ def _to_file_units(si: NDArray[np.float64], factor: float) -> NDArray[np.float64
     """
     if factor == 1.0:
         return si
-    y = si / factor
+    with np.errstate(over="ignore"):
+        y = si / factor
     # Prefer the value with at most 15 significant digits (-1.7, not -1.6999999999999997)
     # where it reproduces si exactly: the files stay readable.
     with np.errstate(all="ignore"):
@@ -1203,6 +1219,12 @@ def _file_columns(run: MeasuredRun) -> Iterator[tuple[str, ChannelSpec | None, N
     for si_name, a in run.channels.items():
         spec = _BY_SI[si_name]
         values: NDArray[Any] = _to_file_units(a, spec.factor)
+        if not np.isfinite(values).all():
+            i = int(np.argmax(~np.isfinite(values)))
+            raise InputError(
+                f"save_run: run {run.name!r}: channel {si_name!r}: {_fmt(a[i])} {spec.si_unit} "
+                f"at row {i + 1} overflows in {spec.file_unit}"
+            )
         if spec.valve:
             values = values.astype(np.uint8)
         yield spec.column, spec, values

@@ -638,7 +638,7 @@ bad_suffixes = st.sampled_from(
     ["rads", "rad_s", "psi", "kpa", "pa", "kNm", "Nm", "RPM", "ms", "min", "x", "raw", "1"]
 )
 
-SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def assert_refused(form: str, cols: Columns, doc: Any, file_needle: str, key: str) -> None:
@@ -796,3 +796,56 @@ def test_property_bad_initial(form: str, item: tuple[str, Any]) -> None:
     key, value = item
     doc = dict(BASE_DOC, initial=dict(BASE_DOC["initial"], **{key: value}))
     assert_refused(form, base_columns(), doc, "run.json", f"initial.{key}")
+
+
+finite_file_values = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, width=64)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    data=st.data(),
+    n=st.integers(2, 30),
+    present=st.sets(st.sampled_from([c.column for c in CHANNELS if c.column != "time_s"])),
+    line_bar=st.floats(min_value=0.1, max_value=1000.0),
+    speed_rpm=st.floats(min_value=-3000.0, max_value=3000.0),
+    chain=st.permutations(FORMS),
+)
+def test_property_loaded_runs_round_trip_exactly(
+    data: st.DataObject,
+    n: int,
+    present: set[str],
+    line_bar: float,
+    speed_rpm: float,
+    chain: list[str],
+) -> None:
+    by_col = {c.column: c for c in CHANNELS}
+    cols: Columns = {"time_s": [round(k * 0.001, 3) for k in range(n)]}
+    for c in sorted(present, key=[s.column for s in CHANNELS].index):
+        values = st.sampled_from([0, 1]) if by_col[c].valve else finite_file_values
+        cols[c] = data.draw(st.lists(values, min_size=n, max_size=n))
+    doc = dict(BASE_DOC, rig={"line_pressure_bar": line_bar, "input_speed_rpm": speed_rpm})
+    with tempfile.TemporaryDirectory() as d:
+        first = load_run(write_run(Path(d), "csv", cols, doc))
+        for c in present:
+            spec = by_col[c]
+            expected = np.array(cols[c], dtype=float) * spec.factor
+            np.testing.assert_array_equal(first[spec.si_name], expected)
+        run = first
+        for i, form in enumerate(chain):
+            sub = Path(d) / str(i)
+            sub.mkdir()
+            if form == "mf4" and not present:
+                with pytest.raises(InputError, match="besides time_s"):
+                    save_run(run, sub / "run", form)
+                continue
+            save_run(run, sub / "run", form)
+            run = load_run(sub / "run")
+            assert list(run.channels) == list(first.channels)
+            for k, a in first.channels.items():
+                np.testing.assert_array_equal(run[k], a, err_msg=f"{form}: {k}")
+            assert run.description == first.description
+
+
+def test_conversion_overflow_is_refused(tmp_path: Path) -> None:
+    cols = with_cell(base_columns(), "p_cl1_bar", 2, 1e305)
+    refused(write_run(tmp_path, "csv", cols), "run.csv", "p_cl1_bar", "overflows", "row 3")
