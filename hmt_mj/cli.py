@@ -99,6 +99,7 @@ def _dump_json(obj: Any) -> None:
 # ---------------------------------------------------------------------------------------------
 
 def cmd_params(args: argparse.Namespace) -> int:
+    """Print the resolved parameter set."""
     from hmt_mj.params import load_params
 
     p = load_params(args.params)
@@ -116,6 +117,7 @@ def cmd_params(args: argparse.Namespace) -> int:
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
+    """List the scenarios."""
     from hmt_mj.scenarios import SCENARIOS
 
     rows = [{"scenario": s.name, "reference": s.reference, "description": s.description}
@@ -134,6 +136,7 @@ def _out_paths(out: Path, scenario: str, label: str | None, stamp: str) -> Path:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    """Run a scenario, save and record it, print its metrics."""
     from hmt_mj import scenarios
     from hmt_mj.params import load_params
 
@@ -220,6 +223,7 @@ def _run_coupled_clutches(args: argparse.Namespace) -> int:
 
 
 def cmd_kinematics(args: argparse.Namespace) -> int:
+    """Draw the speed-ratio lines and print the synchronous points."""
     from hmt_mj import kinematics
     from hmt_mj.params import load_params
     from hmt_mj.plots import plot_speed_ratio_lines
@@ -254,6 +258,7 @@ def cmd_kinematics(args: argparse.Namespace) -> int:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
+    """Identify the MPI hysteresis model from a measured open-loop record."""
     import numpy as np
 
     from hmt_mj.identify import identify_mpi
@@ -284,6 +289,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_export_mjcf(args: argparse.Namespace) -> int:
+    """Write the resolved MJCF."""
     from hmt_mj.model import build_spec
     from hmt_mj.params import load_params
 
@@ -296,6 +302,7 @@ def cmd_export_mjcf(args: argparse.Namespace) -> int:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
+    """Open a recording, a result or a measured run in the viewer."""
     from hmt_mj import record
 
     target = Path(args.target)

@@ -100,6 +100,5 @@ class Controller(Protocol):
         ...
 
     def step(self, t_s: float, obs: Observation) -> Command:
-        """Read the observations at time ``t_s`` and return the commands to apply until the next
-        call."""
+        """Read the observations at time ``t_s``; return the commands until the next call."""
         ...

@@ -9,7 +9,8 @@ The XML owns the topology, names and visuals. :func:`build_spec` sets every numb
   (the Willis relations of PHYSICS.md §1.3): ``z_S1·q_S1 + z_R·q_R − (z_S1+z_R)·q_C = 0`` and
   ``q·q_S1 + (1−q)·q_C − q_S2 = 0``;
 * **the clutches** CL1–CL4 (clutch shaft to sub-shift output through the range gear) and
-  FOR/REV (sub-shift output to HMT output, REV through an idler) with :func:`hmt_mj.clutch.add_clutch`;
+  FOR/REV (sub-shift output to HMT output, REV through an idler), added with
+  :func:`hmt_mj.clutch.add_clutch`;
 * **the hydrostatic unit** as a "flow" tendon ``L = c_p·q_pump − c_m·q_motor − x_leak`` (in cm³)
   with stiffness β/V: its spring force is the pressure difference ΔP, which loads the pump with
   −istroke·D_p·ΔP and drives the motor with D_m·ΔP. The leak joint's damping 1/C_L makes its
@@ -69,8 +70,10 @@ def mjcf_path(name: str = "hmt.xml") -> str:
 
 
 def clutch_ratio(p: Params, name: str) -> tuple[str, str, float]:
-    """Joints and gear ratio of clutch ``name``: (joint_a, joint_b, ratio), locked when
-    ``w_a = ratio·w_b``."""
+    """Joints and gear ratio of clutch ``name``.
+
+    Returns ``(joint_a, joint_b, ratio)``; the clutch is locked when ``w_a = ratio·w_b``.
+    """
     g = p.gears
     table = {
         "CL1": ("odd_shaft", "subshift_out", g.i_range1),
@@ -90,6 +93,7 @@ def build_spec(p: Params) -> mujoco.MjSpec:
     spec = mujoco.MjSpec.from_file(mjcf_path("hmt.xml"))
     dt = p.sim.dt_s
     spec.option.timestep = dt
+    spec.option.noslip_iterations = p.sim.noslip_iterations
     solref = [p.sim.constraint_tc_steps * dt, 1.0]
     imp = p.sim.constraint_impedance
     solimp = [imp, imp, 0.001, 0.5, 2.0]
@@ -135,7 +139,6 @@ def build_spec(p: Params) -> mujoco.MjSpec:
         add_clutch(spec, name, ja, jb, ratio, timestep=dt)
 
     # Hydrostatic unit: flow tendon in cm³, spring β/V (MPa per cm³), leak joint damping 1/C_L.
-    cp = h.disp_pump_max_m3_rad / VOLUME_SCALE_M3  # cm³/rad at full stroke
     cm = h.disp_motor_m3_rad / VOLUME_SCALE_M3
     k_mpa_cm3 = h.bulk_modulus_pa / h.line_volume_m3 * VOLUME_SCALE_M3 * 1e-6
     flow = spec.add_tendon(name="hsu_flow", stiffness=[k_mpa_cm3, 0.0, 0.0],

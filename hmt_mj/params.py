@@ -107,8 +107,13 @@ class SimParams(_Params):
     """Numerical settings of the simulation."""
 
     dt_s: float = sourced(
-        2.0e-4, "chosen: halving it changes output speed and torque by < 0.5 % "
-        "(tests/model/test_timestep.py)", "s", lo=1e-6, hi=1e-2)
+        1.0e-4, "chosen: halving it changes output speed and torque by < 0.5 % "
+        "(tests/model/test_timestep.py), and the full loop at 1 kHz keeps >= 0.8 of bare "
+        "mj_step throughput (benchmarks/bench_step.py)", "s", lo=1e-6, hi=1e-2)
+    noslip_iterations: int = sourced(
+        5, "measured: without the noslip pass a locked clutch creeps at (1-dmax)·A·T·dt, "
+        "1.9e-4 rad/s at 150 N·m and dt 2e-4; with 5 iterations it creeps < 1e-6 rad/s "
+        "(tests/model/test_constraints.py)", "1", lo=0, hi=1000, integer=True)
     plant_dt_s: float = sourced(
         1.0e-3, "chosen: update period of the Python-side plant (clutch hydraulics, swash-plate "
         "servo), a whole multiple of dt_s; PHYSICS.md §3.3 proposes 1 ms for the plant", "s",
@@ -117,7 +122,8 @@ class SimParams(_Params):
         2.0, "MUJOCO_NOTES.md: solref time constant of 2·dt (the smallest MuJoCo accepts)", "1",
         lo=2.0, hi=100.0)
     constraint_impedance: float = sourced(
-        0.9999, "MUJOCO_NOTES.md: solimp 0.9999 holds gear ratios to ~1e-8", "1", lo=0.9, hi=0.99999)
+        0.9999, "MUJOCO_NOTES.md: solimp 0.9999 holds gear ratios to ~1e-8", "1",
+        lo=0.9, hi=0.9999)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -167,8 +173,11 @@ class GearParams(_Params):
 
 @dataclass(frozen=True, kw_only=True)
 class InertiaParams(_Params):
-    """Rotational inertias of the shafts, each about its own axis (assumed; PHYSICS.md §3.2 says
-    the paper gives none). The vehicle's inertia is in :class:`VehicleParams`."""
+    """Rotational inertias of the shafts, each about its own axis.
+
+    All assumed: PHYSICS.md §3.2 says the paper gives none. The vehicle's inertia is in
+    :class:`VehicleParams`.
+    """
 
     input_kgm2: float = sourced(0.40, ASSUMED + ": traction-motor rotor plus input shaft",
                                 "kg·m²", lo=0.0, lo_open=True)

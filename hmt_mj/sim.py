@@ -143,6 +143,11 @@ def _steady_state(hm: HmtModel, data: mujoco.MjData, hsu: HsuCoupling, init: Ini
     data.ctrl[hm.ids.drive] = w_in_target
 
 
+SIGNAL_NAME = {"input": "in", "hmt_out": "out"}
+"""Shafts whose speed signal has a shorter name (``w_in_rad_s``, ``w_out_rad_s``), as in the
+bench format."""
+
+
 class _Recorder:
     """Preallocated columns filled one row per plant period."""
 
@@ -282,7 +287,7 @@ def simulate(
         ctrl[act_drive] = w_in_set[i + 1]
         ctrl[act_dyno] = load_set[i + 1]
         mstep(m, data, n_sub)
-        bank.observe()
+        bank.observe()  # reads the step's clutch torques; set_capacity then reads nothing new
         tq_out = j_veh * qacc[d_veh] + load_set[i + 1]
         if abs(data.time - (t + plant_dt)) > 0.5 * dt:
             check_warnings(data)
@@ -300,8 +305,7 @@ def _assemble(hm: HmtModel, rec: _Recorder, t: np.ndarray, name: str, wall_s: fl
     p = hm.params
     sig: dict[str, np.ndarray] = {"time_s": t}
     for shaft in SHAFTS:
-        sig[f"w_{shaft}_rad_s"] = rec.qvel[:, hm.ids.dof[shaft]].copy()
-    sig["w_out_rad_s"] = sig["w_hmt_out_rad_s"]
+        sig[f"w_{SIGNAL_NAME.get(shaft, shaft)}_rad_s"] = rec.qvel[:, hm.ids.dof[shaft]].copy()
     for k, key in enumerate(_Recorder.SCALARS):
         sig[key] = rec.scalars[:, k].copy()
     for c, cname in enumerate(CLUTCH_NAMES):
