@@ -302,13 +302,15 @@ def default_blueprint(result: Any, *, overlays: Sequence[tuple[str, Any]] = (),
                       label: str = MAIN_LABEL) -> rrb.Blueprint:
     """Build the default layout of a recording: the sub-shift story, nothing to arrange.
 
-    Left (3/4 of the width), tab "Sub-shift": a vertical stack of time-series views sharing
-    the time axis: output/input/load torque; clutch and line pressures; stroke command, actual
-    and valve; the shafts of the sub-shift (input, odd, even, sub-shift output, output); vehicle
-    speed; state lanes (controller state, engaged range, direction). Tab "Hydrostat & clutches":
-    HSU pressure, all shaft speeds, clutch torques, capacities, slips and commands. Tab "Other
-    signals" (only if there are any). Right: the event/violation log above tabs with the
-    parameter and metric documents. Every view lists the main run and all overlays.
+    Left (~72 % of the width), tab "Sub-shift": a vertical stack of time-series views with
+    linked time axes: output/input/load torque; clutch cl1-cl4 and line pressures; stroke
+    actual, command and valve; the shafts of the sub-shift (input, odd, even, sub-shift output,
+    output); vehicle speed; state lanes (controller state, engaged range, direction). Tab
+    "Hydrostat & clutches": HSU pressure, direction-clutch pressures, all shaft speeds, clutch
+    torques, capacities, slips and commands. Tab "Other signals" (only if there are any).
+    Right: the event/violation log above tabs with the parameter and metric documents (and an
+    info document per overlay). Every view lists the main run and all overlays. The blueprint,
+    selection and time panels start collapsed.
 
     Parameters
     ----------
@@ -348,7 +350,8 @@ def default_blueprint(result: Any, *, overlays: Sequence[tuple[str, Any]] = (),
         return rrb.Vertical(*[v for v, _ in kept], row_shares=[s for _, s in kept], name=name)
 
     states = None
-    if any(p.startswith("state/") for root in roots for p in present[root]):
+    n_lanes = sum(p.startswith("state/") for root in roots for p in present[root])
+    if n_lanes:
         states = rrb.StateTimelineView(origin="/", contents=[f"/{r}/state/**" for r in roots],
                                        name="States", time_view=link)
     main = stack("Sub-shift", [
@@ -357,7 +360,7 @@ def default_blueprint(result: Any, *, overlays: Sequence[tuple[str, Any]] = (),
         (exact("Stroke (1)", ["stroke/istroke", "stroke/cmd", "stroke/u_valve"]), 1.0),
         (exact("Shaft speeds (r/min)", [f"speeds/{s}_rpm" for s in _SUBSHIFT_SPEEDS]), 1.2),
         (exact("Vehicle speed (km/h)", ["vehicle/speed_kmh"]), 0.6),
-        (states, 0.3 + 0.45 * len(runs)),
+        (states, min(2.0, 0.25 + 0.33 * n_lanes)),
     ])
     hydro = stack("Hydrostat & clutches", [
         (exact("HSU pressure (bar)", ["pressure/hsu_bar"]), 1.0),
@@ -566,8 +569,10 @@ def _log_run(rec: Any, run: _Run, k: int, suffix: bool, recording_id: str,
         if ch.factor != 1.0:
             v = v * ch.factor
         legend = f"{ch.legend} ({run.label})" if suffix else ch.legend
-        rec.log(f"{root}/{path}", rr.SeriesLines(names=[legend], colors=[_tint(ch.color, k)],
-                                                 widths=[width]), static=True)
+        r_, g_, b_ = _tint(ch.color, k)
+        rgba = np.array([(r_ << 24) | (g_ << 16) | (b_ << 8) | 0xFF], dtype=np.uint32)
+        rec.log(f"{root}/{path}", rr.SeriesLines(names=[legend], colors=rgba, widths=[width]),
+                static=True)
         rec.send_columns(f"{root}/{path}", indexes=index, columns=rr.Scalars.columns(scalars=v))
     for lane, (ts, states) in _state_columns(run).items():
         rec.send_columns(f"{root}/state/{lane}",
@@ -773,7 +778,8 @@ def open_viewer(path: str | os.PathLike[str], *, wait: bool = False) -> subproce
 
 
 def screenshot(rrd_path: str | os.PathLike[str], png_path: str | os.PathLike[str], *,
-               size: tuple[int, int] = (1600, 1000), timeout_s: float = 180.0) -> Path:
+               size: tuple[int, int] = (1600, 1000), max_width: int | None = None,
+               timeout_s: float = 180.0) -> Path:
     """Take a headless screenshot of the viewer showing a recording (with its blueprint).
 
     Runs ``xvfb-run -a rerun --screenshot-to PNG --window-size WxH --hide-welcome-screen
@@ -788,7 +794,11 @@ def screenshot(rrd_path: str | os.PathLike[str], png_path: str | os.PathLike[str
     png_path
         Where to write the PNG; parent folders are created.
     size
-        Window size, px (width, height).
+        Window size, logical px (width, height). The viewer renders at 2 px per logical px,
+        so the PNG is twice as large (3200 × 2000 for the default).
+    max_width
+        If given, scale the PNG down to at most this width, px (with Pillow, which matplotlib
+        brings along), e.g. 1600 for a picture to commit.
     timeout_s
         Give up after this long, s.
 
@@ -828,4 +838,19 @@ def screenshot(rrd_path: str | os.PathLike[str], png_path: str | os.PathLike[str
         tail = (cp.stderr or b"").decode(errors="replace").strip().splitlines()[-8:]
         raise ViewerError(f"screenshot: `{' '.join(cmd)}` failed (code {cp.returncode}), "
                           f"no {png}: " + " / ".join(tail))
+    if max_width is not None:
+        _shrink_png(png, int(max_width))
     return png
+
+
+def _shrink_png(png: Path, max_width: int) -> None:
+    try:
+        from PIL import Image
+    except ImportError:  # pragma: no cover - Pillow comes with matplotlib
+        raise ViewerError("screenshot: max_width needs Pillow (pip install pillow)") from None
+    with Image.open(png) as im:
+        if im.width <= max_width:
+            return
+        h = round(im.height * max_width / im.width)
+        small = im.convert("RGB").resize((max_width, h), Image.Resampling.LANCZOS)
+    small.save(png, optimize=True)
