@@ -62,15 +62,22 @@ class StrokeControl:
         Call period, s.
     istroke0
         The stroke the rig rests at when the run starts (initialises the inverse's memory).
+    lag_s
+        Servo-lag feedforward, s: the feedforward inverts the hysteresis at
+        ``istroke_cmd + lag_s·d(istroke_cmd)/dt``. For the second-order servo the ramp-following
+        lag is 2ζ/ω_n, so ``lag_s = 2ζ/ω_n`` removes the tracking error of a ramp that the
+        integrator would otherwise have to wind up for (and unwind, slowly through the dead
+        band, when the ramp stops). 0 disables it (the paper's structure).
     """
 
     def __init__(self, mpi: MPIModel | None, kp: float, ki: float, period_s: float,
-                 istroke0: float = 0.0) -> None:
+                 istroke0: float = 0.0, lag_s: float = 0.0) -> None:
         self.mpi = mpi
         self.kp = kp
         self.ki = ki
         self.period_s = period_s
         self.istroke0 = istroke0
+        self.lag_s = lag_s
         self.reset()
 
     def reset(self) -> None:
@@ -89,10 +96,16 @@ class StrokeControl:
             self._ff_rest = 0.0
         self.u_ff = self._ff_rest
         self.u = self.u_ff
+        self._ref_prev = self.istroke0
 
     def update(self, istroke_cmd: float, istroke: float) -> float:
         """One TCU period: returns the valve command for reference ``istroke_cmd``."""
-        ff = self._ff.step(istroke_cmd) if self._ff is not None else 0.0
+        ref_ff = istroke_cmd
+        if self.lag_s:
+            ref_ff += self.lag_s * (istroke_cmd - self._ref_prev) / self.period_s
+            ref_ff = -1.0 if ref_ff < -1.0 else (1.0 if ref_ff > 1.0 else ref_ff)
+        self._ref_prev = istroke_cmd
+        ff = self._ff.step(ref_ff) if self._ff is not None else 0.0
         self.u_ff = ff
         e = istroke_cmd - istroke
         u_unsat = ff + self.kp * e + self.integ

@@ -14,7 +14,12 @@ The model of one clutch (PHYSICS.md §1.6, §3.3; the paper's Figs 13–15):
    ``a_dis_s`` (72.8 ms, derived in PHYSICS.md §1.6 from the paper's delays); below the kissing
    pressure the piston retracts and the pack is open.
 
-Torque capacity of a clamped pack is N·μ·R_eff·A·P (PHYSICS.md eq. 22).
+Torque capacity of a clamped pack is N·μ·R_eff·A·P (PHYSICS.md eq. 22, the paper's law, which
+is what its torque-balance delays were derived with). It is zero before the kissing point.
+When a dumping pack's pressure falls below the kissing pressure the piston starts to retract
+and the clamp force fades out: the capacity is then N·μ·R_eff·A·P²/P_kiss, continuous at
+P_kiss and zero at P = 0 (a sudden loss of the last k·P_kiss of capacity would be a torque
+step that no real pack makes).
 
 The line: a charge pump on the input shaft delivers into the supply volume; a relief valve
 holds ``line_pressure_pa``; the filling clutches draw from it. The relief valve is stiff (a time
@@ -50,7 +55,7 @@ class ClutchHydraulics:
     __slots__ = (
         "n", "dt", "cmd", "spool", "_switch_at", "fill", "p", "p_line", "cap",
         "_k_torque", "_p_kiss", "_fill_rate", "_p_nom", "_rise", "_dump", "_td_on", "_td_off",
-        "_v_fill", "_k_line", "_q_pump_per_rad", "_g_relief", "q_fill",
+        "_v_fill", "_k_line", "_q_pump_per_rad", "_g_relief", "q_fill", "clamped",
     )
 
     def __init__(self, clutch: ClutchParams, supply: SupplyParams, n: int, dt_s: float) -> None:
@@ -74,6 +79,7 @@ class ClutchHydraulics:
         self.fill = [0.0] * n
         self.p = [0.0] * n
         self.cap = [0.0] * n
+        self.clamped = [False] * n
         self.q_fill = 0.0
         self.p_line = supply.line_pressure_pa
 
@@ -85,6 +91,7 @@ class ClutchHydraulics:
             self.spool[i] = on
             self._switch_at[i] = math.inf
             self.fill[i] = float(on)
+            self.clamped[i] = bool(on)
             self.p[i] = self.p_line if on else 0.0
             self.cap[i] = self._k_torque * self.p[i] if on else 0.0
 
@@ -117,6 +124,7 @@ class ClutchHydraulics:
         fill_scale = self._fill_rate * math.sqrt(max(p_line, 0.0) / self._p_nom) * dt
         p, fill, spool, cap, sw = self.p, self.fill, self.spool, self.cap, self._switch_at
         k_t = self._k_torque
+        clamped = self.clamped
         for i in range(self.n):
             if t_s >= sw[i]:
                 spool[i] = self.cmd[i]
@@ -124,19 +132,29 @@ class ClutchHydraulics:
             if spool[i]:
                 f = fill[i]
                 if f < 1.0:
+                    # filling the clearance: spring pressure, no torque
                     df = fill_scale if f + fill_scale < 1.0 else 1.0 - f
                     fill[i] = f + df
                     q_fill += df * self._v_fill / dt
                     p[i] = p_kiss * fill[i]
+                    clamped[i] = fill[i] >= 1.0
+                    cap[i] = k_t * p[i] if clamped[i] else 0.0
                 else:
-                    pi = p[i]
-                    p[i] = pi + (p_line - pi) * self._rise
+                    pi = p[i] + (p_line - p[i]) * self._rise
+                    p[i] = pi
+                    clamped[i] = True
+                    cap[i] = k_t * pi
             else:
                 pi = p[i] * self._dump
                 p[i] = pi
                 if pi < p_kiss:
+                    # the return spring pushes the piston back: the clamp force fades out
                     fill[i] = pi / p_kiss if p_kiss > 0.0 else 0.0
-            cap[i] = k_t * p[i] if fill[i] >= 1.0 else 0.0
+                    cap[i] = k_t * pi * fill[i] if clamped[i] else 0.0
+                    if fill[i] < 1e-3:
+                        clamped[i] = False
+                else:
+                    cap[i] = k_t * pi if clamped[i] else 0.0
         self.q_fill = q_fill
         # Line pressure: pump flow in, fill flow out, relief above the set pressure (implicit).
         q_net = self._q_pump_per_rad * abs(w_pump_shaft_rad_s) - q_fill

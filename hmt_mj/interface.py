@@ -77,15 +77,18 @@ class Command:
         The stroke reference the controller is tracking (recorded; NaN if none).
     state : int
         The controller's state code, for the timeline (see the controller's ``STATES``).
+    range : int
+        The range the controller considers engaged (0 for none), for the timeline.
     """
 
-    __slots__ = ("u_stroke", "valves", "istroke_cmd", "state")
+    __slots__ = ("u_stroke", "valves", "istroke_cmd", "state", "range")
 
     def __init__(self, u_stroke: float = 0.0, valves: list[int] | None = None) -> None:
         self.u_stroke = u_stroke
         self.valves = list(valves) if valves is not None else [0] * len(CLUTCH_NAMES)
         self.istroke_cmd = float("nan")
         self.state = 0
+        self.range = 0
 
 
 @runtime_checkable

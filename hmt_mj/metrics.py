@@ -47,7 +47,7 @@ import numpy as np
 from scipy import signal as sps
 
 from hmt_mj.errors import InputError
-from hmt_mj.params import GearParams, VehicleParams
+from hmt_mj.params import VehicleParams
 from hmt_mj.result import RunResult
 from hmt_mj.units import KMH_TO_M_S
 
@@ -247,7 +247,6 @@ class ShiftMetrics:
     t_off_unload_s: float
     oncoming_slip_at_command_rad_s: float
     oncoming_slip_at_engagement_rad_s: float
-    oncoming_slip_at_engagement_out_rad_s: float
     stroke_error_at_command: float
     missing_signals: tuple[str, ...] = ()
 
@@ -317,7 +316,7 @@ def shift_metrics(
       on a jerk step it overshoots by 3.4 %.
     * ``slip_energy_on_j``, ``slip_energy_off_j``: ``∫ |tq_clK · slip_clK| dt`` over the shift
       window (trapezoidal rule) for the on-coming and the off-going clutch, J (frame-free:
-      both signals are on the clutch's shaft side). Also as the dict
+      both signals are referred to the sub-shift output). Also as the dict
       :attr:`ShiftMetrics.slip_energy_j`.
     * ``t_kiss_s``: first sample at or after ``t_cmd`` (up to the end of the shift window) with
       on-coming capacity ``cap_clK_nm > kiss_capacity_nm`` (the kissing point S of PHYSICS.md
@@ -333,10 +332,8 @@ def shift_metrics(
       from which the off-going transmitted torque ``|tq_clK_nm|`` stays
       ``<= release_torque_nm`` for ``lock_hold_s`` (the torque hand-over is complete).
     * ``oncoming_slip_at_command_rad_s``, ``oncoming_slip_at_engagement_rad_s``: on-coming
-      ``slip_clK_rad_s`` (signed, shaft side) at ``t_cmd`` and at ``t_kiss_s``;
-      ``oncoming_slip_at_engagement_out_rad_s`` is the latter divided by the range ratio
-      ``i_range`` (``meta["params"]["gears"]`` or the defaults), i.e. referred to the
-      sub-shift output (PHYSICS.md §4 quotes slips on that side).
+      ``slip_clK_rad_s`` (signed, referred to the sub-shift output, where PHYSICS.md §4 quotes
+      slips) at ``t_cmd`` and at ``t_kiss_s``.
     * ``stroke_error_at_command`` = ``istroke - istroke_cmd`` at ``t_cmd`` (NaN if
       ``istroke_cmd`` is NaN there).
     * ``missing_signals``: the optional signals that were absent.
@@ -474,8 +471,6 @@ def shift_metrics(
     t_unl = math.nan if i_unl is None else float(t[i_unl])
     slip_cmd = math.nan if slip_on is None else float(slip_on[i_cmd])
     slip_kiss = math.nan if (slip_on is None or i_kiss is None) else float(slip_on[i_kiss])
-    i_ratio = float(_meta_param(result, "gears", f"i_range{shift.to_range}",
-                                GearParams().i_range(shift.to_range)))
 
     # -- stroke ------------------------------------------------------------------------------
     ist, ist_cmd = sig("istroke"), sig("istroke_cmd")
@@ -507,7 +502,6 @@ def shift_metrics(
         t_off_unload_s=t_unl,
         oncoming_slip_at_command_rad_s=slip_cmd,
         oncoming_slip_at_engagement_rad_s=slip_kiss,
-        oncoming_slip_at_engagement_out_rad_s=slip_kiss / i_ratio,
         stroke_error_at_command=stroke_err,
         missing_signals=tuple(dict.fromkeys(missing)),
     )

@@ -75,13 +75,17 @@ def clutch_ratio(p: Params, name: str) -> tuple[str, str, float]:
     Returns ``(joint_a, joint_b, ratio)``; the clutch is locked when ``w_a = ratio·w_b``.
     """
     g = p.gears
+    # Range clutches are referred to the sub-shift output (PHYSICS.md §3.3: the pack's capacity
+    # N·μ·R_eff·A·P is the torque at the output, k_ref = 1): the tendon is
+    # q_subshift_out − q_shaft/i_k, so its friction force is the output torque and its slip the
+    # output-side slip speed.
     table = {
-        "CL1": ("odd_shaft", "subshift_out", g.i_range1),
-        "CL2": ("even_shaft", "subshift_out", g.i_range2),
-        "CL3": ("odd_shaft", "subshift_out", g.i_range3),
-        "CL4": ("even_shaft", "subshift_out", g.i_range4),
-        "FOR": ("subshift_out", "hmt_out", 1.0),
-        "REV": ("subshift_out", "hmt_out", -1.0),
+        "CL1": ("subshift_out", "odd_shaft", 1.0 / g.i_range1),
+        "CL2": ("subshift_out", "even_shaft", 1.0 / g.i_range2),
+        "CL3": ("subshift_out", "odd_shaft", 1.0 / g.i_range3),
+        "CL4": ("subshift_out", "even_shaft", 1.0 / g.i_range4),
+        "FOR": ("hmt_out", "subshift_out", 1.0),
+        "REV": ("hmt_out", "subshift_out", -1.0),
     }
     if name not in table:
         raise InputError(f"clutch: unknown clutch {name!r}; known: {', '.join(table)}")

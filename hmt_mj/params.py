@@ -266,8 +266,10 @@ class ClutchParams(_Params):
     piston_area_m2: float = sourced(
         math.pi * (0.090**2 - 0.060**2), ASSUMED + ": piston 90/60 mm, 141 cm²", "m²",
         lo=0.0, lo_open=True)
-    kiss_pressure_pa: float = sourced(0.8 * BAR_TO_PA, ASSUMED + ": return spring preload "
-                                      "0.6-1.0 bar", "Pa", lo=0.0)
+    kiss_pressure_pa: float = sourced(
+        0.6 * BAR_TO_PA, ASSUMED + ": return spring preload 0.6-1.0 bar; 0.6 bar puts the "
+        "off-going pack's opening a_dis·ln(20/0.6) = 0.255 s after its release, which with the "
+        "torque-balance delay gives the paper's stroke holds of 0.42/0.46 s", "Pa", lo=0.0)
     clearance_m: float = sourced(1.75 * MM_TO_M, ASSUMED + ": pack clearance 1.5-2 mm, fill "
                                  "volume about 25 cm³", "m", lo=0.0, lo_open=True)
     td_on_s: float = sourced(0.07, PAPER + ": on-coming valve delay (piston fill start)", "s",

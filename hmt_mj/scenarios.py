@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from controllers.shift import LaunchTcu, SubShiftTest, speed_ramp
 from controllers.stroke import (
     OpenLoopStroke,
     StrokeControl,
@@ -73,6 +74,11 @@ def hysteresis_ramp_command(t: Any, amplitudes: tuple[float, ...] = (1.0, 0.8, 0
     k = np.minimum((t // period_s).astype(int), len(amplitudes) - 1)
     amp = np.asarray(amplitudes)[k]
     return amp * _tri(t, period_s, 0.0, 1.0)
+
+
+def servo_lag_s(p: Params) -> float:
+    """Ramp-following lag of the swash-plate servo, 2ζ/ω_n, s (the TCU's lag feedforward)."""
+    return 2.0 * p.swash.servo_zeta / p.swash.servo_wn_rad_s
 
 
 def _stroke_pi(p: Params) -> tuple[float, float]:
@@ -249,6 +255,117 @@ def _stroke_ramp_10(p: Params) -> Outcome:
     return Outcome(runs=runs, metrics=metrics)
 
 
+# ---------------------------------------------------------------------------------------------
+# Issue 4: the sub-shift experiments (paper Figs 13–16)
+# ---------------------------------------------------------------------------------------------
+
+SHIFT_T0_S = 0.5
+"""Shift command time of the sub-shift tests, s (as in the bench runs)."""
+
+
+def _shift_metrics(r: RunResult) -> dict[str, Any]:
+    from hmt_mj.metrics import run_metrics
+
+    rm = run_metrics(r)
+    out: dict[str, Any] = {"n_shifts": len(rm.shifts)}
+    for sm in rm.shifts:
+        d = sm.to_dict()
+        lab = sm.shift.label
+        for key in ("t_cmd_s", "load_nm", "torque_before_nm", "torque_min_nm", "min_torque_ratio",
+                    "dip_depth", "interruption_time_s", "torque_peak_nm", "shock",
+                    "peak_to_peak_nm", "peak_jerk_m_s3", "slip_energy_on_j",
+                    "slip_energy_off_j", "shift_duration_s", "t_kiss_s",
+                    "oncoming_slip_at_engagement_rad_s", "stroke_error_at_command"):
+            v = d.get(key, d.get("shift", {}).get(key))
+            out[f"{lab} {key}"] = v
+        out[f"{lab} off_delay_s"] = sm.shift.off_delay_s
+    holds = [e for e in r.meta.get("events", []) if e.get("kind") == "shift_command"]
+    for e in holds:
+        lab = f"{e.get('from_range', '')}->{e.get('to_range', '')}" if "from_range" in e else "shift"
+        out[f"{lab} t_stroke_hold_s"] = e.get("t_stroke_hold_s")
+        out[f"{lab} t_delay_computed_s"] = e.get("t_delay_s")
+    out["wall_time_s"] = r.meta["wall_time_s"]
+    return out
+
+
+def _subshift(p: Params, name: str, load_nm: float, delay: str | float) -> RunResult:
+    hm = build_model(p)
+    kp, ki = _stroke_pi(p)
+    s_sync = sync_stroke(p, 1, 2)
+    ctl = StrokeControl(mpi_from_params(p.swash), kp, ki, TCU_PERIOD_S, istroke0=s_sync)
+    tcu = SubShiftTest(p, ctl, s_sync, 1, 2, SHIFT_T0_S, delay=delay)
+    return simulate(hm, tcu, duration_s=2.5, initial=InitialState(range=1, direction=1,
+                    istroke=s_sync), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=load_nm,
+                    name=name)
+
+
+def _subshift_scenario(name: str, load_nm: float, delay: str | float) -> Callable[[Params],
+                                                                                  Outcome]:
+    def run(p: Params) -> Outcome:
+        r = _subshift(p, name, load_nm, delay)
+        return Outcome(runs={name: r}, metrics={name: _shift_metrics(r)})
+    return run
+
+
+def launch_tcu(p: Params, *, leakage_correction: bool = False, delay: str | float = "balance",
+               start_range: int = 1, start_istroke: float | None = None,
+               max_range: int = 4) -> LaunchTcu:
+    """The launch TCU with the paper's stroke control (inverse-MPI feedforward + PI)."""
+    kp, ki = _stroke_pi(p)
+    s0 = 0.87 if start_istroke is None else start_istroke
+    ctl = StrokeControl(mpi_from_params(p.swash), kp, ki, TCU_PERIOD_S, istroke0=s0,
+                        lag_s=servo_lag_s(p))
+    return LaunchTcu(p, ctl, start_range=start_range, delay=delay,
+                     leakage_correction=leakage_correction, max_range=max_range)
+
+
+def _launch_run(p: Params, name: str, **kw: Any) -> RunResult:
+    hm = build_model(p)
+    tcu = launch_tcu(p, **kw)
+    target = speed_ramp(15.0, 15.0)
+    return simulate(hm, tcu, duration_s=20.0, initial=InitialState(range=1, direction=1,
+                    istroke=0.87), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=120.0,
+                    v_target_kmh=lambda t: np.minimum(t / 15.0, 1.0) * 15.0, name=name,
+                    meta={"target": "0 -> 15 km/h in 15 s", "_unused": target is None})
+
+
+def _launch(p: Params) -> Outcome:
+    """Full launch: 1600 r/min, 120 N·m, 0 -> 15 km/h in 15 s, automatic 1->2, 2->3 (Fig 16)."""
+    runs, metrics = {}, {}
+    for label, kw in (("paper", {}), ("leakage-corrected", {"leakage_correction": True})):
+        r = _launch_run(p, f"launch-15kph-{label}", **kw)
+        m = _shift_metrics(r)
+        end = r.time_s >= 18.0
+        m["final_speed_kmh"] = float(np.mean(r["v_vehicle_kmh"][end]))
+        m["final_range"] = int(r["range"][-1])
+        accel = (r.time_s > 2.0) & (r.time_s < 7.0)
+        m["tq_out_accel_mean_nm"] = float(np.mean(r["tq_out_nm"][accel]))
+        m["tq_out_const_speed_mean_nm"] = float(np.mean(r["tq_out_nm"][end]))
+        runs[label], metrics[label] = r, m
+    return Outcome(runs=runs, metrics=metrics)
+
+
+def _downshift(p: Params) -> Outcome:
+    """Deceleration 12 -> 2 km/h over 10 s from range 3 with 120 N·m: 3->2 and 2->1."""
+    s3 = float(np.clip(_launch_tcu_stroke(p, 12.0, 3), -1.0, 1.0))
+    hm = build_model(p)
+    tcu = launch_tcu(p, start_range=3, start_istroke=s3, max_range=3)
+    r = simulate(hm, tcu, duration_s=14.0, initial=InitialState(range=3, direction=1,
+                 istroke=s3), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=120.0,
+                 v_target_kmh=lambda t: 12.0 - 10.0 * np.clip((t - 1.0) / 10.0, 0.0, 1.0),
+                 name="downshift-321")
+    m = _shift_metrics(r)
+    m["final_speed_kmh"] = float(np.mean(r["v_vehicle_kmh"][r.time_s > 13.0]))
+    m["final_range"] = int(r["range"][-1])
+    return Outcome(runs={"downshift-321": r}, metrics={"downshift-321": m})
+
+
+def _launch_tcu_stroke(p: Params, v_kmh: float, rng: int) -> float:
+    sr = v_kmh / (1600.0 * RPM_TO_RAD_S * p.vehicle.tire_radius_m * 3.6)
+    sr0, sr1 = float(speed_ratio(p, 0.0, rng)), float(speed_ratio(p, 1.0, rng))
+    return (sr - sr0) / (sr1 - sr0)
+
+
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
@@ -265,6 +382,21 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario(name="stroke-ramp-10s", description="stroke triangle -1..1, period 10 s, with "
                  "and without the compensator, 30 s", reference="paper Fig 11",
                  run=_stroke_ramp_10),
+        Scenario(name="subshift-12-nodelay", description="1->2 at stroke -0.72, 100 N·m, both "
+                 "valves switched together", reference="paper Fig 14",
+                 run=_subshift_scenario("subshift-12-nodelay", 100.0, "none")),
+        Scenario(name="subshift-12-100nm", description="1->2 at stroke -0.72, 100 N·m, "
+                 "off-going delayed by the torque balance", reference="paper Fig 15",
+                 run=_subshift_scenario("subshift-12-100nm", 100.0, "balance")),
+        Scenario(name="subshift-12-300nm", description="1->2 at stroke -0.72, 300 N·m, "
+                 "off-going delayed by the torque balance", reference="paper Fig 15",
+                 run=_subshift_scenario("subshift-12-300nm", 300.0, "balance")),
+        Scenario(name="launch-15kph", description="launch 0 -> 15 km/h in 15 s, 1600 r/min, "
+                 "120 N·m, automatic 1->2 and 2->3 (paper TCU, and with the leakage-corrected "
+                 "synchronous stroke)", reference="paper Fig 16", run=_launch),
+        Scenario(name="downshift-321", description="deceleration 12 -> 2 km/h, 1600 r/min, "
+                 "120 N·m, automatic 3->2 and 2->1", reference="project (the paper shows "
+                 "upshifts only)", run=_downshift),
     )
 }
 

@@ -152,7 +152,8 @@ class _Recorder:
     """Preallocated columns filled one row per plant period."""
 
     SCALARS = ("istroke", "u_stroke", "istroke_cmd", "p_hsu_pa", "p_line_pa", "tq_out_nm",
-               "tq_in_nm", "tq_load_nm", "w_in_target_rad_s", "ctrl_state")
+               "tq_in_nm", "tq_load_nm", "w_in_target_rad_s", "ctrl_state", "range",
+               "v_target_kmh")
 
     def __init__(self, n: int, nv: int) -> None:
         nc = len(CLUTCHES)
@@ -245,6 +246,7 @@ def simulate(
     act_drive, act_dyno = ids.drive, ids.dyno
     qvel, qacc, ctrl, act_force = data.qvel, data.qacc, data.ctrl, data.actuator_force
     cmd: Command = Command(swash.u, initial.engaged())
+    cmd.range = initial.range
     hyd.command(0.0, cmd.valves)
     mujoco.mj_forward(m, data)
     mstep = mujoco.mj_step
@@ -273,7 +275,7 @@ def simulate(
         rec.qvel[i] = qvel
         rec.scalars[i] = (swash.x, cmd.u_stroke, cmd.istroke_cmd, hsu.pressure_pa(data),
                           hyd.p_line, tq_out, act_force[act_drive], load_set[i], w_in_set[i],
-                          cmd.state)
+                          cmd.state, cmd.range, v_target[i])
         rec.p_cl[i] = hyd.p
         rec.cap[i] = cap
         rec.tq_cl[i] = bank._torque
@@ -297,7 +299,11 @@ def simulate(
             check_warnings(data)
     check_warnings(data)
     wall_s = time.perf_counter() - t0_wall
-    return _assemble(hm, rec, t_grid, name, wall_s, initial, meta or {})
+    meta = dict(meta or {})
+    # what the TCU decided and when (shift commands, releases, stroke-hold ends), if it says
+    meta.setdefault("events", [dict(e) for e in getattr(controller, "events", [])])
+    meta.setdefault("ctrl_states", dict(getattr(controller, "STATES", {})))
+    return _assemble(hm, rec, t_grid, name, wall_s, initial, meta)
 
 
 def _assemble(hm: HmtModel, rec: _Recorder, t: np.ndarray, name: str, wall_s: float,

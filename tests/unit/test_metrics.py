@@ -225,8 +225,6 @@ def test_kiss_lockup_release_times() -> None:
     assert m.t_off_unload_s == pytest.approx(1.3)  # CL1 torque is 0 from tau = 0.3 s
     assert m.oncoming_slip_at_command_rad_s == pytest.approx(0.0)  # synchronous command
     assert m.oncoming_slip_at_engagement_rad_s == pytest.approx(20.0)  # slip at the kiss
-    # referred to the sub-shift output: 20 / i_range2 = 20 / 3.697 (params.GearParams)
-    assert m.oncoming_slip_at_engagement_out_rad_s == pytest.approx(20.0 / 3.697)
     assert m.stroke_error_at_command == pytest.approx(0.02)  # -0.70 - (-0.72)
     assert m.missing_signals == ()
 

@@ -1,0 +1,405 @@
+"""Sub-shift logic: shift at the synchronous stroke, delay the off-going clutch, hold the stroke.
+
+The paper's sub-shift (PHYSICS.md §1.6), for a shift from range j to range k:
+
+1. **At the synchronous stroke** the on-coming clutch's valve is commanded (t0). It fills for
+   ``td_on + t_fill`` and carries nothing before its kissing point t_S.
+2. **Torque balance.** The off-going valve is commanded ``t_delay`` after t0, the smallest delay
+   for which ``T_off(t) + T_on(t) >= T_load`` at every t (:func:`hmt_mj.metrics.
+   torque_balance_delay`): ``t_delay = t_S − td_off − a_dis·ln(T_cap/T_load)``, evaluated for
+   the present output torque.
+3. **Stroke hold.** The stroke stays at the synchronous point for
+   ``t_stroke_d = t_delay + td_off + t_zero`` (paper eq. 26), where ``t_zero`` is the time the
+   off-going pack needs after its valve switches to open, ``a_dis·ln(P_line/P_kiss)``: while
+   it still has capacity, moving the stroke would make the two clutches fight.
+4. Then the stroke reverses along the new range's speed-ratio line.
+
+Upshifts 1→2→3→4 and downshifts 4→3→2→1 use the same sequence.
+
+:class:`ShiftTiming` holds what the TCU believes about its clutches (from the parameter set it
+was given: a TCU calibrated on a different rig is modelled by giving it different parameters).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from controllers.stroke import StrokeControl
+from hmt_mj.interface import Command, Observation
+from hmt_mj.kinematics import speed_ratio, sync_stroke, zero_stroke_odd
+from hmt_mj.metrics import oncoming_kiss_time, torque_balance_delay
+from hmt_mj.params import Params
+
+DRIVE, FILL, RELEASE = 0, 1, 2
+STATES = {DRIVE: "drive", FILL: "shift: on-coming filling, off-going held",
+          RELEASE: "shift: off-going released, stroke held"}
+FOR_VALVE = 4
+
+
+@dataclass(frozen=True, kw_only=True)
+class ShiftTiming:
+    """The TCU's model of its clutch timing (PHYSICS.md §1.6)."""
+
+    td_on_s: float
+    td_off_s: float
+    fill_time_s: float
+    a_dis_s: float
+    capacity_nm: float
+    line_pressure_pa: float
+    kiss_pressure_pa: float
+
+    @classmethod
+    def from_params(cls, p: Params) -> ShiftTiming:
+        """The timing a TCU calibrated on rig ``p`` uses."""
+        c = p.clutch
+        return cls(td_on_s=c.td_on_s, td_off_s=c.td_off_s, fill_time_s=c.fill_time_s,
+                   a_dis_s=c.a_dis_s, capacity_nm=c.torque_per_pa * p.supply.line_pressure_pa,
+                   line_pressure_pa=p.supply.line_pressure_pa,
+                   kiss_pressure_pa=c.kiss_pressure_pa)
+
+    @property
+    def t_kiss_s(self) -> float:
+        """On-coming kissing time after the command, t_S = td_on + t_fill, s."""
+        return oncoming_kiss_time(self.td_on_s, self.fill_time_s)
+
+    @property
+    def t_zero_s(self) -> float:
+        """Time from the off-going valve switching to its pack opening, a_dis·ln(P_l/P_kiss)."""
+        return self.a_dis_s * math.log(self.line_pressure_pa / max(self.kiss_pressure_pa, 1.0))
+
+    def t_delay_s(self, load_nm: float) -> float:
+        """Off-going delay from the torque balance at output torque ``load_nm``, s."""
+        return torque_balance_delay(self.t_kiss_s, self.td_off_s, self.a_dis_s,
+                                    self.capacity_nm, max(load_nm, 1e-3))
+
+    def t_stroke_hold_s(self, t_delay_s: float) -> float:
+        """Stroke hold t_stroke_d = t_delay + td_off + t_zero (paper eq. 26), s."""
+        return t_delay_s + self.td_off_s + self.t_zero_s
+
+
+class SubShiftSequencer:
+    """The valve and stroke-hold sequence of one sub-shift at a time.
+
+    Parameters
+    ----------
+    timing
+        The TCU's clutch timing.
+    delay
+        ``"balance"`` (the torque-balance delay), ``"none"`` (both valves switched together),
+        or a fixed delay in seconds.
+    """
+
+    def __init__(self, timing: ShiftTiming, delay: str | float = "balance") -> None:
+        if not (delay in ("balance", "none") or isinstance(delay, (int, float))):
+            raise ValueError(f"delay: 'balance', 'none' or seconds, got {delay!r}")
+        self.timing = timing
+        self.delay = delay
+        self.reset(1)
+
+    def reset(self, rng: int) -> None:
+        """Drive in range ``rng`` with no shift in progress."""
+        self.state = DRIVE
+        self.range = rng
+        self.target = rng
+        self.t0 = -math.inf
+        self.t_release = math.inf
+        self.t_hold_end = -math.inf
+        self.t_delay = 0.0
+        self._released = False
+
+    def start(self, t_s: float, to_range: int, load_nm: float) -> float:
+        """Begin a shift to ``to_range`` at ``t_s``; returns the off-going delay used, s."""
+        if self.delay == "balance":
+            td = self.timing.t_delay_s(load_nm)
+        elif self.delay == "none":
+            td = 0.0
+        else:
+            td = float(self.delay)
+        self.state = FILL
+        self.target = to_range
+        self.t0 = t_s
+        self.t_delay = td
+        self.t_release = t_s + td
+        self.t_hold_end = t_s + self.timing.t_stroke_hold_s(td)
+        self._released = False
+        return td
+
+    def update(self, t_s: float, valves: list[int], period_s: float = 0.0) -> list[str]:
+        """Advance to ``t_s``, writing the range valves into ``valves``; returns events.
+
+        A scheduled switch happens at the TCU tick nearest to its time (``period_s`` is the
+        tick), so a 0.11 s delay on a 10 ms TCU is 0.11 s, not 0.12 s.
+        """
+        ev: list[str] = []
+        half = 0.5 * period_s - 1e-9
+        if self.state == FILL and t_s >= self.t_release - half:
+            self.state = RELEASE
+            ev.append("off_release")
+        if self.state == RELEASE and t_s >= self.t_hold_end - half:
+            self.state = DRIVE
+            self.range = self.target
+            ev.append("stroke_hold_end")
+        for k in (1, 2, 3, 4):
+            on = k == self.range
+            if self.state == FILL:
+                on = k in (self.range, self.target)
+            elif self.state == RELEASE:
+                on = k == self.target
+            valves[k - 1] = 1 if on else 0
+        return ev
+
+    @property
+    def holding_stroke(self) -> bool:
+        """Whether the stroke must stay at the synchronous point now."""
+        return self.state != DRIVE
+
+
+class SubShiftTest:
+    """The paper's sub-shift test: stroke held at a fixed value, one shift at ``t_shift_s``.
+
+    Parameters
+    ----------
+    params
+        The TCU's parameter knowledge.
+    stroke
+        Stroke control law (tracks ``istroke_hold``).
+    istroke_hold
+        The stroke held throughout (the synchronous point).
+    from_range, to_range
+        The shift.
+    t_shift_s
+        Shift command time, s.
+    delay
+        As in :class:`SubShiftSequencer`.
+    load_filter_s
+        Averaging window of the output torque used in the torque balance, s.
+    """
+
+    STATES = STATES
+
+    def __init__(self, params: Params, stroke: StrokeControl, istroke_hold: float,
+                 from_range: int, to_range: int, t_shift_s: float,
+                 delay: str | float = "balance", load_filter_s: float = 0.05) -> None:
+        self.seq = SubShiftSequencer(ShiftTiming.from_params(params), delay)
+        self.stroke = stroke
+        self.period_s = stroke.period_s
+        self.istroke_hold = istroke_hold
+        self.from_range, self.to_range = from_range, to_range
+        self.t_shift_s = t_shift_s
+        self._alpha = min(1.0, self.period_s / load_filter_s)
+        self.reset()
+
+    def reset(self) -> None:
+        """Restore the initial state."""
+        self.stroke.reset()
+        self.seq.reset(self.from_range)
+        self.events: list[dict[str, object]] = []
+        self._cmd = Command(self.stroke.u, [0] * 6)
+        self._cmd.valves[self.from_range - 1] = 1
+        self._cmd.valves[FOR_VALVE] = 1
+        self._cmd.range = self.from_range
+        self._tq = math.nan
+        self._shifted = False
+
+    def step(self, t_s: float, obs: Observation) -> Command:
+        """One TCU period."""
+        self._tq = obs.tq_out_nm if math.isnan(self._tq) else (
+            self._tq + self._alpha * (obs.tq_out_nm - self._tq))
+        if not self._shifted and t_s >= self.t_shift_s - 1e-9:
+            td = self.seq.start(t_s, self.to_range, self._tq)
+            self._shifted = True
+            self.events.append({"t_s": t_s, "kind": "shift_command",
+                                "text": f"{self.from_range}->{self.to_range} commanded, "
+                                        f"t_delay {td:.3f} s for {self._tq:.0f} N·m, stroke "
+                                        f"hold {self.seq.t_hold_end - t_s:.3f} s",
+                                "t_delay_s": td, "t_stroke_hold_s": self.seq.t_hold_end - t_s,
+                                "load_nm": self._tq})
+        for ev in self.seq.update(t_s, self._cmd.valves, self.period_s):
+            self.events.append({"t_s": t_s, "kind": ev, "text": ev.replace("_", " ")})
+        self._cmd.state = self.seq.state
+        self._cmd.range = self.seq.range
+        self._cmd.istroke_cmd = self.istroke_hold
+        self._cmd.u_stroke = self.stroke.update(self.istroke_hold, obs.istroke)
+        return self._cmd
+
+
+class LaunchTcu:
+    """Speed-following TCU with automatic sub-shifts (the paper's launch test, Fig 16).
+
+    The stroke reference follows the target vehicle speed along the engaged range's
+    speed-ratio line (feedforward from the kinematics) with a PI trim on the speed error;
+    when the reference reaches the synchronous stroke towards the next range, the sub-shift
+    sequence runs with the stroke held there; downshifts mirror it.
+
+    Parameters
+    ----------
+    params
+        The TCU's parameter knowledge (gears, clutch timing, vehicle).
+    stroke
+        Stroke control law.
+    start_range
+        Range engaged at the start.
+    delay
+        As in :class:`SubShiftSequencer`.
+    leakage_correction
+        Correct the synchronous stroke for the HSU leakage at the measured pressure
+        (PHYSICS.md §5 item 4: the motor runs slow by C_L·ΔP/D_m, so the stroke that puts the
+        clutch shafts in sync is offset by C_L·ΔP/(D_p·ω_pump)).
+    speed_kp, speed_ki
+        Speed-error trim gains, km/h → stroke via the range line's slope (1 and 1/s).
+    load_filter_s
+        Averaging window of the output torque for the torque balance, s.
+    upshift_margin_kmh
+        The target speed must exceed the synchronous speed by this before an upshift (and fall
+        below it by this before a downshift), km/h.
+    max_range
+        Highest range the TCU uses.
+    max_stroke_rate
+        Rate limit of the stroke reference, 1/s: after a stroke hold the reference catches up
+        with the target speed at this rate instead of jumping (range 2 needs about 0.5/s to
+        follow 1 km/h/s at 1600 r/min, PHYSICS.md §4).
+    """
+
+    STATES = STATES
+
+    def __init__(self, params: Params, stroke: StrokeControl, *, start_range: int = 1,
+                 delay: str | float = "balance", leakage_correction: bool = False,
+                 speed_kp: float = 0.5, speed_ki: float = 0.5, load_filter_s: float = 0.05,
+                 upshift_margin_kmh: float = 0.0, max_range: int = 4,
+                 max_stroke_rate: float = 1.0) -> None:
+        self.p = params
+        self.seq = SubShiftSequencer(ShiftTiming.from_params(params), delay)
+        self.stroke = stroke
+        self.period_s = stroke.period_s
+        self.start_range = start_range
+        self.leakage_correction = leakage_correction
+        self.speed_kp, self.speed_ki = speed_kp, speed_ki
+        self._alpha = min(1.0, self.period_s / load_filter_s)
+        self.margin = upshift_margin_kmh
+        self.max_range = max_range
+        self.max_stroke_rate = max_stroke_rate
+        g = params.gears
+        self._sync = {(k, k + 1): sync_stroke(params, k, k + 1) for k in (1, 2, 3)}
+        self._kmh_per_sr = None  # set per call from the input speed
+        self._sr_line = {k: (float(speed_ratio(params, 0.0, k)),
+                             float(speed_ratio(params, 1.0, k) - speed_ratio(params, 0.0, k)))
+                         for k in (1, 2, 3, 4)}
+        self._s_zero = zero_stroke_odd(params)
+        self._g = g
+        self.reset()
+
+    # -- kinematics helpers ------------------------------------------------------------------
+    def _kmh(self, sr: float, w_in: float) -> float:
+        v = self.p.vehicle
+        return sr * w_in * v.tire_radius_m * 3.6
+
+    def stroke_for_speed(self, v_kmh: float, rng: int, w_in: float) -> float:
+        """The stroke that gives vehicle speed ``v_kmh`` in range ``rng`` at input ``w_in``."""
+        sr0, dsr = self._sr_line[rng]
+        sr = v_kmh / (w_in * self.p.vehicle.tire_radius_m * 3.6)
+        return (sr - sr0) / dsr
+
+    def sync_speed_kmh(self, lower: int, w_in: float) -> float:
+        """Vehicle speed at the lower→lower+1 synchronous point, km/h."""
+        s = self._sync[(lower, lower + 1)]
+        sr0, dsr = self._sr_line[lower]
+        return self._kmh(sr0 + dsr * s, w_in)
+
+    def sync_point(self, lower: int, obs: Observation) -> float:
+        """The synchronous stroke of shift lower↔lower+1, leakage-corrected if enabled."""
+        s = self._sync[(lower, lower + 1)]
+        if self.leakage_correction:
+            h = self.p.hsu
+            w_pump = self._g.i_ep * obs.w_in_rad_s
+            if w_pump > 1.0:
+                s += h.leakage_m3_s_pa * obs.p_hsu_pa / (h.disp_pump_max_m3_rad * w_pump)
+        return s
+
+    # -- controller protocol -----------------------------------------------------------------
+    def reset(self) -> None:
+        """Restore the initial state."""
+        self.stroke.reset()
+        self.seq.reset(self.start_range)
+        self.events: list[dict[str, object]] = []
+        self._cmd = Command(self.stroke.u, [0] * 6)
+        self._cmd.valves[self.start_range - 1] = 1
+        self._cmd.valves[FOR_VALVE] = 1
+        self._cmd.range = self.start_range
+        self._tq = math.nan
+        self._integ = 0.0
+        self._hold = math.nan
+        self._ref = self.stroke.istroke0
+
+    def step(self, t_s: float, obs: Observation) -> Command:
+        """One TCU period."""
+        self._tq = obs.tq_out_nm if math.isnan(self._tq) else (
+            self._tq + self._alpha * (obs.tq_out_nm - self._tq))
+        seq = self.seq
+        w_in = max(obs.w_in_rad_s, 1.0)
+        v_target = obs.v_target_kmh
+        v_now = self.p.vehicle.speed_kmh(obs.w_out_rad_s)
+        for ev in seq.update(t_s, self._cmd.valves, self.period_s):
+            self.events.append({"t_s": t_s, "kind": ev, "text": ev.replace("_", " ")})
+        if seq.state == DRIVE:
+            k = seq.range
+            if k < self.max_range and v_target >= self.sync_speed_kmh(k, w_in) + self.margin:
+                self._begin(t_s, k, k + 1, obs)
+            elif k > 1 and v_target < self.sync_speed_kmh(k - 1, w_in) - self.margin:
+                self._begin(t_s, k, k - 1, obs)
+        if seq.holding_stroke:
+            ref = self._hold
+        else:
+            k = seq.range
+            sr0, dsr = self._sr_line[k]
+            dv_ds = dsr * w_in * self.p.vehicle.tire_radius_m * 3.6  # km/h per unit stroke
+            e = v_target - v_now
+            self._integ += self.speed_ki * e * self.period_s
+            trim = (self.speed_kp * e + self._integ) / dv_ds
+            ref = self.stroke_for_speed(v_target, k, w_in) + trim
+            lo, hi = self._span(k, obs)
+            ref = min(max(ref, lo), hi)
+            step = self.max_stroke_rate * self.period_s
+            ref = min(max(ref, self._ref - step), self._ref + step)
+        self._ref = ref
+        self._cmd.state = seq.state
+        self._cmd.range = seq.range
+        self._cmd.istroke_cmd = ref
+        self._cmd.u_stroke = self.stroke.update(ref, obs.istroke)
+        return self._cmd
+
+    def _span(self, k: int, obs: Observation) -> tuple[float, float]:
+        """Stroke limits of range ``k``: its shift points (and the zero-speed stroke)."""
+        pts = []
+        if k > 1:
+            pts.append(self.sync_point(k - 1, obs))
+        if k < self.max_range and k < 4:
+            pts.append(self.sync_point(k, obs))
+        if k == 1:
+            pts.append(self._s_zero)
+        if k == 4 or (k == self.max_range and k > 1):
+            pts.append(1.0 if k in (2, 4) else -1.0)
+        return (min(pts), max(pts))
+
+    def _begin(self, t_s: float, k_from: int, k_to: int, obs: Observation) -> None:
+        lower = min(k_from, k_to)
+        self._hold = self.sync_point(lower, obs)
+        self._integ = 0.0
+        td = self.seq.start(t_s, k_to, self._tq)
+        self.events.append({"t_s": t_s, "kind": "shift_command",
+                            "text": f"{k_from}->{k_to} commanded at stroke {self._hold:+.4f}, "
+                                    f"t_delay {td:.3f} s for {self._tq:.0f} N·m, stroke hold "
+                                    f"{self.seq.t_hold_end - t_s:.3f} s",
+                            "from_range": k_from, "to_range": k_to, "t_delay_s": td,
+                            "t_stroke_hold_s": self.seq.t_hold_end - t_s, "load_nm": self._tq,
+                            "istroke_sync": self._hold})
+
+
+def speed_ramp(v_end_kmh: float, t_ramp_s: float, t_start_s: float = 0.0,
+               v_start_kmh: float = 0.0) -> Callable[[float], float]:
+    """A target speed ramp from ``v_start`` at ``t_start`` to ``v_end`` over ``t_ramp``."""
+    def f(t: float) -> float:
+        x = min(max((t - t_start_s) / t_ramp_s, 0.0), 1.0)
+        return v_start_kmh + (v_end_kmh - v_start_kmh) * x
+    return f
