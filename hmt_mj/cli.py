@@ -108,11 +108,16 @@ def cmd_params(args: argparse.Namespace) -> int:
         _dump_json(d)
         return 0
     rows = []
+    effects = d.pop("effects", {})
     for sec, fields in d.items():
         for name, f in fields.items():
             rows.append({"parameter": f"{sec}.{name}", "value": f["value"], "unit": f["unit"],
                          "source": f["source"]})
     print_table(rows, f"Resolved parameter set ({args.params or 'defaults'}), SI units")
+    if effects:
+        print_table([{"effect": k, **v} for k, v in effects.items()], "effects switched on")
+    else:
+        print("effects: none (the nominal model)")
     return 0
 
 

@@ -163,6 +163,10 @@ def build_spec(p: Params) -> mujoco.MjSpec:
     drive.gainprm = [kv] + [0.0] * 9
     drive.biasprm = [0.0, 0.0, -kv] + [0.0] * 7
     drive.forcerange = [-p.drive.torque_limit_nm, p.drive.torque_limit_nm]
+    from hmt_mj.effects import from_params
+
+    for effect in from_params(p.effects):
+        effect.build(spec, p)
     return spec
 
 

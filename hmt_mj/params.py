@@ -28,8 +28,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from hmt_mj.errors import InputError
@@ -371,6 +373,9 @@ class Params:
     supply: SupplyParams = field(default_factory=SupplyParams)
     drive: DriveParams = field(default_factory=DriveParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
+    effects: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Physical effects switched on (``[effects.NAME]`` tables, see :mod:`hmt_mj.effects`);
+    empty for the nominal model."""
 
     def replace(self, overrides: dict[str, dict[str, Any]], *, origin: str = "overrides") -> Params:
         """Return a copy with ``{section: {field: value}}`` applied, validated.
@@ -387,6 +392,16 @@ class Params:
         sections = {f.name: f for f in dataclasses.fields(self)}
         new: dict[str, Any] = {}
         for sec_name, values in overrides.items():
+            if sec_name == "effects":
+                from hmt_mj.effects import validate
+
+                if not isinstance(values, dict):
+                    raise InputError(f"{origin}: [effects] must hold [effects.NAME] tables")
+                eff = {k: dict(v) for k, v in self.effects.items()}
+                for name, vals in values.items():
+                    eff[name] = validate(name, vals, origin)
+                new["effects"] = MappingProxyType(eff)
+                continue
             if sec_name not in sections:
                 raise InputError(f"{origin}: unknown section [{sec_name}]; known: "
                                  f"{', '.join(sections)}")
@@ -412,6 +427,9 @@ class Params:
         """Every parameter with its value, unit and source, by section."""
         out: dict[str, dict[str, dict[str, Any]]] = {}
         for sec in dataclasses.fields(self):
+            if sec.name == "effects":
+                out["effects"] = {k: dict(v) for k, v in self.effects.items()}
+                continue
             obj = getattr(self, sec.name)
             out[sec.name] = {
                 f.name: {"value": list(v) if isinstance(v := getattr(obj, f.name), tuple) else v,

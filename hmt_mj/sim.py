@@ -148,6 +148,24 @@ SIGNAL_NAME = {"input": "in", "hmt_out": "out"}
 bench format."""
 
 
+class Plant:
+    """What an effect's hooks may read and change during a run (see :mod:`hmt_mj.effects`)."""
+
+    __slots__ = ("hm", "model", "data", "ids", "params", "swash", "hyd", "hsu", "bank")
+
+    def __init__(self, hm: HmtModel, data: mujoco.MjData, swash: SwashPlate,
+                 hyd: ClutchHydraulics, hsu: HsuCoupling, bank: ClutchBank) -> None:
+        self.hm = hm
+        self.model = hm.model
+        self.data = data
+        self.ids = hm.ids
+        self.params = hm.params
+        self.swash = swash
+        self.hyd = hyd
+        self.hsu = hsu
+        self.bank = bank
+
+
 class _Recorder:
     """Preallocated columns filled one row per plant period."""
 
@@ -236,6 +254,12 @@ def simulate(
                   hyd.cap)
 
     bank = ClutchBank(m, data, CLUTCHES)
+    from hmt_mj.effects import from_params
+
+    effects = from_params(p.effects)
+    plant = Plant(hm, data, swash, hyd, hsu, bank)
+    for e in effects:
+        e.attach(plant)
     controller.reset()
     obs = Observation()
     rec = _Recorder(n, m.nv)
@@ -283,13 +307,24 @@ def simulate(
         if i == n - 1:
             break
         # advance the plant over [t, t + plant_dt]
-        hsu.set_stroke(data, swash.step(cmd.u_stroke))
+        pcmd = cmd
+        if effects:
+            pcmd = _copy_command(cmd)
+            for e in effects:
+                e.before_plant(t, plant, pcmd)
+            if pcmd.valves != cmd.valves:
+                hyd.command(t, pcmd.valves)
+        hsu.set_stroke(data, swash.step(pcmd.u_stroke))
         hyd.step(t + plant_dt, w_in)
+        for e in effects:
+            e.before_step(t, plant)
         bank.set_capacity(cap)
         ctrl[act_drive] = w_in_set[i + 1]
         ctrl[act_dyno] = load_set[i + 1]
         mstep(m, data, n_sub)
         bank.observe()  # reads the step's clutch torques; set_capacity then reads nothing new
+        for e in effects:
+            e.after_step(t + plant_dt, plant)
         tq_out = j_veh * qacc[d_veh] + load_set[i + 1]
         if abs(data.time - (t + plant_dt)) > 0.5 * dt:
             check_warnings(data)
@@ -303,7 +338,19 @@ def simulate(
     # what the TCU decided and when (shift commands, releases, stroke-hold ends), if it says
     meta.setdefault("events", [dict(e) for e in getattr(controller, "events", [])])
     meta.setdefault("ctrl_states", dict(getattr(controller, "STATES", {})))
-    return _assemble(hm, rec, t_grid, name, wall_s, initial, meta)
+    result = _assemble(hm, rec, t_grid, name, wall_s, initial, meta)
+    if effects:
+        sig = {k: np.array(v) for k, v in result.signals.items()}
+        for e in effects:
+            e.measure(sig, p)
+        result = RunResult(sig, result.meta)
+    return result
+
+
+def _copy_command(cmd: Command) -> Command:
+    c = Command(cmd.u_stroke, cmd.valves)
+    c.istroke_cmd, c.state, c.range = cmd.istroke_cmd, cmd.state, cmd.range
+    return c
 
 
 def _assemble(hm: HmtModel, rec: _Recorder, t: np.ndarray, name: str, wall_s: float,

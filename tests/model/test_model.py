@@ -74,7 +74,7 @@ def test_random_control_runs_without_warning_and_is_deterministic():
     for name in a.names:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
     for name in a.names:
-        if name != "istroke_cmd":  # NaN: this TCU tracks no stroke reference
+        if name not in ("istroke_cmd", "v_target_kmh"):  # NaN: no stroke or speed target
             assert np.all(np.isfinite(a[name])), name
     c = run_random(8)
     assert not np.array_equal(a["istroke"], c["istroke"])
