@@ -263,7 +263,8 @@ SHIFT_T0_S = 0.5
 """Shift command time of the sub-shift tests, s (as in the bench runs)."""
 
 
-def _shift_metrics(r: RunResult) -> dict[str, Any]:
+def shift_summary(r: RunResult) -> dict[str, Any]:
+    """Flat shift-quality metrics of every shift in a run (keys ``'1→2 dip_depth'`` ...)."""
     from hmt_mj.metrics import run_metrics
 
     rm = run_metrics(r)
@@ -288,7 +289,12 @@ def _shift_metrics(r: RunResult) -> dict[str, Any]:
     return out
 
 
-def _subshift(p: Params, name: str, load_nm: float, delay: str | float) -> RunResult:
+def run_subshift(p: Params, name: str = "subshift", load_nm: float = 100.0,
+                 delay: str | float = "balance") -> RunResult:
+    """One 1→2 sub-shift test: stroke held at the 1–2 sync point, command at 0.5 s, 2.5 s.
+
+    ``delay`` is ``"balance"`` (torque balance), ``"none"`` or a fixed off-going delay in s.
+    """
     hm = build_model(p)
     kp, ki = _stroke_pi(p)
     s_sync = sync_stroke(p, 1, 2)
@@ -302,8 +308,8 @@ def _subshift(p: Params, name: str, load_nm: float, delay: str | float) -> RunRe
 def _subshift_scenario(name: str, load_nm: float, delay: str | float) -> Callable[[Params],
                                                                                   Outcome]:
     def run(p: Params) -> Outcome:
-        r = _subshift(p, name, load_nm, delay)
-        return Outcome(runs={name: r}, metrics={name: _shift_metrics(r)})
+        r = run_subshift(p, name, load_nm, delay)
+        return Outcome(runs={name: r}, metrics={name: shift_summary(r)})
     return run
 
 
@@ -334,7 +340,7 @@ def _launch(p: Params) -> Outcome:
     runs, metrics = {}, {}
     for label, kw in (("paper", {}), ("leakage-corrected", {"leakage_correction": True})):
         r = _launch_run(p, f"launch-15kph-{label}", **kw)
-        m = _shift_metrics(r)
+        m = shift_summary(r)
         end = r.time_s >= 18.0
         m["final_speed_kmh"] = float(np.mean(r["v_vehicle_kmh"][end]))
         m["final_range"] = int(r["range"][-1])
@@ -354,7 +360,7 @@ def _downshift(p: Params) -> Outcome:
                  istroke=s3), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=120.0,
                  v_target_kmh=lambda t: 12.0 - 10.0 * np.clip((t - 1.0) / 10.0, 0.0, 1.0),
                  name="downshift-321")
-    m = _shift_metrics(r)
+    m = shift_summary(r)
     m["final_speed_kmh"] = float(np.mean(r["v_vehicle_kmh"][r.time_s > 13.0]))
     m["final_range"] = int(r["range"][-1])
     return Outcome(runs={"downshift-321": r}, metrics={"downshift-321": m})
