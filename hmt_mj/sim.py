@@ -260,6 +260,8 @@ def simulate(
     plant = Plant(hm, data, swash, hyd, hsu, bank)
     for e in effects:
         e.attach(plant)
+    # an effect may wrap a plant stage (a rate-limited swash plate, a sagging supply)
+    swash, hyd, hsu = plant.swash, plant.hyd, plant.hsu
     controller.reset()
     obs = Observation()
     rec = _Recorder(n, m.nv)
