@@ -76,9 +76,25 @@ def hysteresis_ramp_command(t: Any, amplitudes: tuple[float, ...] = (1.0, 0.8, 0
     return amp * _tri(t, period_s, 0.0, 1.0)
 
 
+def servo_of(p: Params) -> tuple[float, float]:
+    """The TCU's servo model (ω_n, ζ), from the parameter set it was calibrated with."""
+    return (p.swash.servo_wn_rad_s, p.swash.servo_zeta)
+
+
 def servo_lag_s(p: Params) -> float:
     """Ramp-following lag of the swash-plate servo, 2ζ/ω_n, s (the TCU's lag feedforward)."""
     return 2.0 * p.swash.servo_zeta / p.swash.servo_wn_rad_s
+
+
+def stroke_control(p: Params, istroke0: float, *, compensated: bool = True,
+                   mpi: MPIModel | None = None) -> StrokeControl:
+    """The project's stroke controller for rig ``p``: servo-derived PI (see
+    :mod:`controllers.stroke`), servo-lag feedforward, and the inverse of ``mpi`` (default: the
+    rig's own hysteresis model) unless ``compensated`` is false."""
+    kp, ki = _stroke_pi(p)
+    inv = (mpi or mpi_from_params(p.swash)) if compensated else None
+    return StrokeControl(inv, kp, ki, TCU_PERIOD_S, istroke0=istroke0, lag_s=servo_lag_s(p),
+                         servo=servo_of(p))
 
 
 def _stroke_pi(p: Params) -> tuple[float, float]:
@@ -88,10 +104,7 @@ def _stroke_pi(p: Params) -> tuple[float, float]:
 def _stroke_run(p: Params, name: str, reference: Callable[[float], float], duration_s: float,
                 *, compensated: bool, mpi: MPIModel | None = None) -> RunResult:
     hm = build_model(p)
-    kp, ki = _stroke_pi(p)
-    mpi = mpi or mpi_from_params(p.swash)
-    ctl = StrokeControl(mpi if compensated else None, kp, ki, TCU_PERIOD_S,
-                        istroke0=reference(0.0))
+    ctl = stroke_control(p, reference(0.0), compensated=compensated, mpi=mpi)
     tcu = StrokeTracking(reference, ctl, OPEN)
     return simulate(hm, tcu, duration_s=duration_s,
                     initial=InitialState(range=0, direction=0, istroke=reference(0.0)),
@@ -121,8 +134,7 @@ def _range1_ramp(p: Params) -> Outcome:
         return s0 + (s_sync - s0) * x
 
     hm = build_model(p)
-    kp, ki = _stroke_pi(p)
-    ctl = StrokeControl(mpi_from_params(p.swash), kp, ki, TCU_PERIOD_S, istroke0=s0)
+    ctl = stroke_control(p, s0)
     tcu = StrokeTracking(ref, ctl, [1, 0, 0, 0, 1, 0])
     w_in = 1600.0 * RPM_TO_RAD_S
     r = simulate(hm, tcu, duration_s=dur, initial=InitialState(range=1, direction=1,
@@ -296,9 +308,8 @@ def run_subshift(p: Params, name: str = "subshift", load_nm: float = 100.0,
     ``delay`` is ``"balance"`` (torque balance), ``"none"`` or a fixed off-going delay in s.
     """
     hm = build_model(p)
-    kp, ki = _stroke_pi(p)
     s_sync = sync_stroke(p, 1, 2)
-    ctl = StrokeControl(mpi_from_params(p.swash), kp, ki, TCU_PERIOD_S, istroke0=s_sync)
+    ctl = stroke_control(p, s_sync)
     tcu = SubShiftTest(p, ctl, s_sync, 1, 2, SHIFT_T0_S, delay=delay)
     return simulate(hm, tcu, duration_s=2.5, initial=InitialState(range=1, direction=1,
                     istroke=s_sync), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=load_nm,
@@ -317,10 +328,8 @@ def launch_tcu(p: Params, *, leakage_correction: bool = False, delay: str | floa
                start_range: int = 1, start_istroke: float | None = None,
                max_range: int = 4) -> LaunchTcu:
     """The launch TCU with the paper's stroke control (inverse-MPI feedforward + PI)."""
-    kp, ki = _stroke_pi(p)
     s0 = 0.87 if start_istroke is None else start_istroke
-    ctl = StrokeControl(mpi_from_params(p.swash), kp, ki, TCU_PERIOD_S, istroke0=s0,
-                        lag_s=servo_lag_s(p))
+    ctl = stroke_control(p, s0)
     return LaunchTcu(p, ctl, start_range=start_range, delay=delay,
                      leakage_correction=leakage_correction, max_range=max_range)
 

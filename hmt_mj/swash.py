@@ -20,12 +20,22 @@ def mpi_from_params(sw: SwashParams) -> MPIModel:
     return MPIModel(r=sw.mpi_r, w_h=sw.mpi_w_h, d=sw.mpi_d, w_s=sw.mpi_w_s)
 
 
-def servo_discrete(sw: SwashParams, dt_s: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """ZOH discretisation of ``x'' = ω²(y − x) − 2ζω x'``: returns (A flat 2×2, B 2)."""
-    wn, z = sw.servo_wn_rad_s, sw.servo_zeta
+def second_order_zoh(wn_rad_s: float, zeta: float, dt_s: float) -> tuple[
+        tuple[float, float, float, float], tuple[float, float]]:
+    """ZOH discretisation of ``x'' = ω²(y − x) − 2ζω x'``: returns (A flat 2×2, B 2).
+
+    The state is (x, x'); ``x_next = A·(x, x') + B·y`` for an input ``y`` held over ``dt_s``.
+    """
+    wn, z = wn_rad_s, zeta
     a = np.array([[0.0, 1.0, 0.0], [-wn * wn, -2.0 * z * wn, wn * wn], [0.0, 0.0, 0.0]])
     e = expm(a * dt_s)
     return (e[0, 0], e[0, 1], e[1, 0], e[1, 1]), (e[0, 2], e[1, 2])
+
+
+def servo_discrete(sw: SwashParams, dt_s: float) -> tuple[
+        tuple[float, float, float, float], tuple[float, float]]:
+    """The plate's servo lag discretised at ``dt_s`` (see :func:`second_order_zoh`)."""
+    return second_order_zoh(sw.servo_wn_rad_s, sw.servo_zeta, dt_s)
 
 
 class SwashPlate:
