@@ -65,6 +65,7 @@ __all__ = [
     "cmd_diagnose",
     "cmd_replay",
     "diagnose",
+    "fit_channels",
     "write_params_toml",
     "write_report",
 ]
@@ -390,6 +391,23 @@ def _rule(c: Candidate) -> list[str]:
     return why
 
 
+def fit_channels(runs: Sequence[MeasuredRun],
+                 before: Sequence[Sequence[ChannelError]]) -> list[str]:
+    """Channels to fit and score (SI names).
+
+    A channel is chosen if every run carries it and, in some run, it is either informative
+    (its span exceeds 4× the span floor, :func:`hmt_mj.calibrate.informative_channels`) or
+    misfit by the nominal model (RMS residual above 2× the span floor).
+    """
+    from hmt_mj.replay import OUTPUT_CHANNELS, _span_floor
+
+    chosen = set()
+    for r, errs in zip(runs, before, strict=True):
+        chosen |= set(informative_channels(r))
+        chosen |= {e.channel for e in errs if e.rms > 2.0 * _span_floor(e.channel)}
+    return [c for c in OUTPUT_CHANNELS if c in chosen and all(r.has(c) for r in runs)]
+
+
 def _pool(workers: int) -> ProcessPoolExecutor | None:
     if workers <= 1 or "fork" not in mp.get_all_start_methods():
         return None
@@ -443,13 +461,15 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
              if not p0.effects.get(c, {}).get("enabled", False)]
     for c in cands:
         effect_class(c, origin="diagnose: candidates")
-    chans = list(channels) if channels is not None else informative_channels(runs_l[0])
-    chans = [c for c in chans if all(r.has(c) for r in runs_l)]
-    if not chans:
-        raise InputError("diagnose: no output channel common to every run to fit")
     # 1. before
     before_res = [replay(r, p0) for r in runs_l]
     before = [compare(r, res) for r, res in zip(runs_l, before_res, strict=True)]
+    if channels is None:
+        chans = fit_channels(runs_l, before)
+    else:
+        chans = [c for c in channels if all(r.has(c) for r in runs_l)]
+    if not chans:
+        raise InputError("diagnose: no output channel common to every run to fit")
     resid_before = [analyse(r, res, chans) for r, res in zip(runs_l, before_res, strict=True)]
     declared_fp = [free_parameter(p0, k) for k in declared]
     probe = Objective(runs_l, p0, declared_fp, channels=chans)

@@ -1,0 +1,137 @@
+"""Diagnosis on data with an undeclared effect, with none, with one outside the library, on
+the bench.
+
+Each "measured" run is simulated with the closed-loop TCU, one effect of the library switched
+on that the nominal model lacks, a few per-cent deviations of declared parameters
+(``synthetic.DEVIATIONS``) and white sensor noise (``synthetic.NOISE``). The runs are cut to
+0.3–1.4 s (the shift command is at 0.5 s) to keep each diagnosis short.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import synthetic  # noqa: E402
+
+from hmt_mj.diagnose import diagnose, write_params_toml, write_report  # noqa: E402
+from hmt_mj.effects import effect_class, names  # noqa: E402
+from hmt_mj.params import Params, load_params  # noqa: E402
+
+DECLARED = ("clutch.mu", "clutch.fill_time_s", "clutch.a_dis_s")
+"""Declared parameters fitted in the tests (the deviated ones that matter in a sub-shift)."""
+
+FAST = {"declared": DECLARED, "max_nfev": 4}
+
+STROKE_EFFECTS = {"swash_rate_limit"}
+"""Effects invisible at the constant stroke of a sub-shift: tested on stroke steps."""
+
+
+def _run_for(effect: str | None, **kw):
+    if effect in STROKE_EFFECTS:
+        return synthetic.stroke_steps_run(effect, **kw)
+    return synthetic.subshift_run(effect, **kw)
+
+
+def _affected_channel(d, effect: str) -> str:
+    """The effect's output channel with the largest nominal error (relative to its span)."""
+    outs = [c for c in effect_class(effect).outputs if c in d.channels]
+    before = {e.channel: e for e in d.before[0]}
+    return max(outs, key=lambda c: before[c].nrms)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("effect", names())
+def test_undeclared_effect_is_found(effect: str):
+    run = _run_for(effect)
+    d = diagnose(run, **FAST)
+    ranking = [c.name for c in d.ranking]
+    assert ranking[0] == effect, f"ranking {ranking}: {d.summary}"
+    assert d.accepted == effect, d.summary
+    ch = _affected_channel(d, effect)
+    before = {e.channel: e.rms for e in d.before[0]}[ch]
+    after = {e.channel: e.rms for e in d.after[0]}[ch]
+    assert after <= 0.5 * before, f"{ch}: {before:.4g} -> {after:.4g}"
+
+
+@pytest.mark.slow
+def test_no_effect_nothing_accepted(tmp_path: Path):
+    run = synthetic.subshift_run(None)
+    d = diagnose(run, **FAST)
+    assert d.accepted is None, d.summary
+    assert "no candidate" in d.summary.lower()
+    paths = write_report(d, tmp_path, record=False)
+    text = paths["report"].read_text()
+    assert "Accepted effect: **none**" in text
+    assert not load_params(paths["params"]).effects
+
+
+@pytest.mark.slow
+def test_torque_ripple_outside_the_library_is_unexplained(tmp_path: Path):
+    """A 23 Hz torque ripple (no effect of the library makes one): nothing is accepted, and
+    the report describes the residual (the ripple's frequency) as unexplained."""
+
+    def ripple(sig: dict[str, np.ndarray]) -> None:
+        t = np.arange(sig["tq_out_nm"].size) * 1e-3
+        sig["tq_out_nm"] += 12.0 * np.sin(2 * np.pi * 23.0 * t)
+        sig["tq_in_nm"] += 6.0 * np.sin(2 * np.pi * 23.0 * t + 0.5)
+
+    run = synthetic.subshift_run(None, extra=ripple, name="ripple")
+    d = diagnose(run, **FAST)
+    assert d.accepted is None, d.summary
+    assert "unexplained" in d.summary
+    sig = d.residual_after[0]["tq_out_nm"]
+    assert sig.peaks and abs(sig.peaks[0]["f_hz"] - 23.0) < 3.0
+    paths = write_report(d, tmp_path, record=False)
+    assert "unexplained" in paths["report"].read_text()
+    obj = d.to_dict()
+    json.dumps(obj)
+    assert obj["accepted"] is None
+    assert {"name", "parameters", "gain_cv", "delta_bic"} <= set(obj["ranking"][0])
+    assert {"channel", "rms_before", "rms_after"} <= set(obj["channels"][0])
+
+
+@pytest.mark.slow
+def test_bench_runs_carry_line_sag(bench_dir: Path, tmp_path: Path):
+    """The bench's sub-shift runs carry the line-pressure sag: the diagnosis names it."""
+    from hmt_mj.measurement import load_run
+
+    runs = [load_run(bench_dir / f"subshift-12-{n}.json") for n in ("100nm", "nodelay")]
+    d = diagnose(runs, **FAST)
+    assert d.accepted == "line_sag", d.summary
+    paths = write_report(d, tmp_path)
+    assert paths["report"].exists() and paths["params"].exists()
+    p = load_params(paths["params"])
+    assert p.effects["line_sag"]["enabled"] is True
+    assert any(k.startswith("recording_") for k in paths)
+    before = {r["channel"]: r for r in d.channel_table() if r["run"] == runs[0].name}
+    assert before["p_line_pa"]["rms_after"] < 0.7 * before["p_line_pa"]["rms_before"]
+
+
+def test_params_toml_round_trip(tmp_path: Path):
+    p = Params().replace({"clutch": {"mu": 0.111}, "effects": {names()[0]: {"enabled": True}}})
+    path = write_params_toml(p, tmp_path / "p.toml", header="test")
+    tomllib.loads(path.read_text())
+    q = load_params(path)
+    assert q.clutch.mu == pytest.approx(0.111)
+    assert q.effects[names()[0]]["enabled"] is True
+
+
+def test_cli_parsers_register():
+    import argparse
+
+    from hmt_mj.diagnose import add_parsers, cmd_diagnose, cmd_replay
+
+    ap = argparse.ArgumentParser()
+    add_parsers(ap.add_subparsers(dest="command"))
+    a = ap.parse_args(["replay", "x.json", "--json"])
+    assert a.func is cmd_replay and a.json
+    a = ap.parse_args(["diagnose", "a.json", "b.json", "--out", "d", "--json"])
+    assert a.func is cmd_diagnose and a.run == ["a.json", "b.json"] and a.out == "d"

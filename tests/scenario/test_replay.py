@@ -1,0 +1,129 @@
+"""Replay of measured runs: playback, time base, error table, calibration, residual analysis."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import synthetic  # noqa: E402
+
+from hmt_mj.calibrate import calibrate, free_parameter, integrated_time  # noqa: E402
+from hmt_mj.errors import InputError  # noqa: E402
+from hmt_mj.interface import Observation  # noqa: E402
+from hmt_mj.measurement import load_run  # noqa: E402
+from hmt_mj.params import Params  # noqa: E402
+from hmt_mj.replay import ReplayTcu, compare, replay  # noqa: E402
+from hmt_mj.residual import analyse, ljung_box, shift_time  # noqa: E402
+
+SUBSHIFTS = ("subshift-12-100nm", "subshift-12-300nm", "subshift-12-nodelay")
+
+
+@pytest.fixture(scope="module")
+def nominal_run():
+    """A synthetic sub-shift of the nominal rig (no deviations, no effect), with noise."""
+    from hmt_mj.scenarios import run_subshift
+
+    r = run_subshift(Params(), "nominal", load_nm=100.0)
+    return synthetic.to_measured(r, "nominal", seed=1, t_start_s=0.3, t_end_s=1.4)
+
+
+def test_replay_tcu_zero_order_hold(nominal_run):
+    run = nominal_run
+    tcu = ReplayTcu(run, period_s=1e-3)
+    obs = Observation()
+    t = run.time_s
+    i = len(t) // 2
+    c = tcu.step(float(t[i]) + 0.0004, obs)  # between samples: the earlier one holds
+    assert c.u_stroke == run["u_stroke"][i]
+    assert c.valves == [int(round(run[f"cmd_{n}"][i])) for n in
+                        ("cl1", "cl2", "cl3", "cl4", "for", "rev")]
+
+
+def test_nominal_replay_reproduces_the_nominal_rig(nominal_run):
+    """Replaying a run of the nominal model with the nominal model leaves sensor noise."""
+    r = replay(nominal_run, Params())
+    assert np.allclose(r.time_s, nominal_run.time_s)
+    errs = {e.channel: e for e in compare(nominal_run, r)}
+    assert errs["p_cl2_pa"].rms < 0.15e5  # noise 0.05 bar, plus the playback's 1 ms ZOH
+    assert errs["p_line_pa"].rms < 0.15e5
+    assert errs["w_out_rad_s"].rms < 0.5
+    assert errs["tq_out_nm"].nccp > 0.99
+    for e in errs.values():
+        assert e.nrms >= 0 and e.max >= e.rms
+
+
+def test_replay_refuses_a_run_without_set_points(nominal_run):
+    from hmt_mj.measurement import MeasuredRun
+
+    ch = {k: v for k, v in nominal_run.channels.items() if k != "tq_load_nm"}
+    bad = MeasuredRun(name="bad", description=nominal_run.description, channels=ch)
+    with pytest.raises(InputError, match="tq_load_nm"):
+        replay(bad)
+
+
+@pytest.mark.parametrize("name", SUBSHIFTS)
+def test_bench_replay_errors(bench_dir: Path, name: str):
+    """The nominal model replays every bench sub-shift; the error table is complete."""
+    run = load_run(bench_dir / f"{name}.json")
+    r = replay(run)
+    errs = {e.channel: e for e in compare(run, r)}
+    assert set(errs) >= {"p_cl1_pa", "p_cl2_pa", "p_line_pa", "tq_out_nm", "w_out_rad_s"}
+    # the model is close where it should be (speeds) and misses the line sag (pressures)
+    assert errs["w_out_rad_s"].nccp > 0.99
+    assert errs["p_line_pa"].rms > 2e5  # the ~5 bar sag the nominal model lacks
+    assert shift_time(run) == pytest.approx(0.5, abs=2e-3)
+
+
+def test_residual_analysis_of_the_bench_sag(bench_dir: Path):
+    """The line-pressure residual is shift-locked, negative, not white."""
+    run = load_run(bench_dir / "subshift-12-100nm.json")
+    res = analyse(run, replay(run), ["p_line_pa", "p_cl2_pa"])
+    a = res["p_line_pa"]
+    assert a.shift_locked
+    assert not a.ljung_box.white
+    assert min(w["mean"] for w in a.windows.values()) < -3e5  # sag of several bar
+    assert "p_line_pa" in a.signature()
+
+
+def test_ljung_box_white_and_coloured():
+    rng = np.random.default_rng(0)
+    w = rng.normal(size=2000)
+    assert ljung_box(w).white
+    coloured = np.convolve(w, np.ones(20) / 20, mode="same")
+    assert not ljung_box(coloured).white
+    assert integrated_time(w) < 1.5
+    assert integrated_time(coloured) > 10
+
+
+def test_free_parameter_bounds():
+    p = Params()
+    f = free_parameter(p, "clutch.mu")
+    assert f.lo == pytest.approx(0.05) and f.hi == pytest.approx(0.2)
+    assert f.to_x(f.to_u(0.13)) == pytest.approx(0.13)
+    with pytest.raises(InputError, match="no_such"):
+        free_parameter(p, "clutch.no_such")
+    with pytest.raises(InputError, match="section"):
+        free_parameter(p, "mu")
+
+
+@pytest.mark.slow
+def test_calibration_recovers_perturbed_declared_parameters():
+    """A rig with mu +8 % and fill time −6 %: calibration recovers both within its intervals."""
+    from hmt_mj.scenarios import run_subshift
+
+    truth = Params().replace({"clutch": {"mu": 0.108, "fill_time_s": 0.2666 * 0.94}})
+    run = synthetic.to_measured(run_subshift(truth, "cal"), "cal", seed=3, t_start_s=0.3,
+                                t_end_s=1.4)
+    cal = calibrate(run, ["clutch.mu", "clutch.fill_time_s"], Params(), max_nfev=8)
+    v = cal.values()
+    assert cal.cost < 0.2 * cal.cost0
+    assert v["clutch.mu"] == pytest.approx(0.108, rel=0.03)
+    assert v["clutch.fill_time_s"] == pytest.approx(0.2666 * 0.94, rel=0.03)
+    for row in cal.table():
+        assert row["ci95_lo"] < row["value"] < row["ci95_hi"]
+    assert len(cal.cost_trace) == cal.n_sims
