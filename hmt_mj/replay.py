@@ -5,7 +5,9 @@ to the model from the run's declared initial state:
 
 * ``w_in_rad_s`` is the traction motor's speed set point (the model's speed loop then adds its
   own droop), ``tq_load_nm`` the dynamometer's load torque set point, both linearly
-  interpolated onto the plant grid;
+  interpolated onto the plant grid. The measured speed is first low-pass filtered (zero-phase
+  2nd-order Butterworth, :data:`W_IN_CUTOFF_HZ`): the speed loop's gain (400 N·m·s/rad) would
+  otherwise turn 0.5 r/min of sensor noise into ±20 N·m of drive torque;
 * ``u_stroke`` (the swash-plate valve command the bench TCU actually sent) and the on/off valve
   commands ``cmd_cl1`` … ``cmd_rev`` are played back by :class:`ReplayTcu` with a zero-order
   hold at the run's sample times;
@@ -53,7 +55,11 @@ __all__ = [
     "rig_params",
     "replay",
     "resample",
+    "smooth_speed",
 ]
+
+W_IN_CUTOFF_HZ = 10.0
+"""Cut-off of the zero-phase low-pass applied to the measured input speed, Hz."""
 
 VALVE_CHANNELS: tuple[str, ...] = tuple(f"cmd_{c.lower()}" for c in CLUTCH_NAMES)
 """Valve command channels in :data:`hmt_mj.interface.CLUTCH_NAMES` order."""
@@ -254,7 +260,8 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
     duration = float(t_run[-1] - t0)
     n = round(duration / plant_dt) + 1
     grid = t0 + np.arange(n) * plant_dt
-    w_in = np.interp(grid, t_run, run["w_in_rad_s"])
+    w_in = np.interp(grid, t_run, smooth_speed(np.asarray(run["w_in_rad_s"]),
+                                               run.sample_rate_hz))
     tq_load = np.interp(grid, t_run, run["tq_load_nm"])
     tcu = ReplayTcu(run, period_s=plant_dt, initial_valves=init.engaged(), u0=0.0)
     # The run's time base may not start at 0: the controller sees run time.
@@ -265,6 +272,17 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
     sig = dict(r.signals)
     sig["time_s"] = np.asarray(r.time_s) + t0
     return resample(RunResult(sig, r.meta), t_run)
+
+
+def smooth_speed(w: np.ndarray, fs_hz: float, cutoff_hz: float = W_IN_CUTOFF_HZ) -> np.ndarray:
+    """Zero-phase 2nd-order Butterworth low-pass of a measured speed (rad/s)."""
+    from scipy import signal
+
+    if cutoff_hz <= 0 or cutoff_hz >= 0.5 * fs_hz or w.size < 16:
+        return w
+    b, a = signal.butter(2, cutoff_hz / (0.5 * fs_hz))
+    return signal.filtfilt(b, a, w, padtype="constant" if w.size < 30 else "odd",
+                           padlen=min(3 * max(len(a), len(b)), w.size - 1))
 
 
 class _Shifted:
