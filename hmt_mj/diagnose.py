@@ -478,8 +478,11 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     _CTX.clear()
     _CTX.update(runs=runs_l, base=p0, declared=declared_fp, channels=chans, sigma=sigma,
                 max_nfev=max_nfev, diff_step=diff_step, block_s=block_s)
-    # 2. baseline
+    # 2. baseline (cheap: only the declared parameters; given 3× the evaluations so that
+    # candidates are not credited with the baseline's unfinished convergence)
+    _CTX["max_nfev"] = 3 * max_nfev
     base_d = _fit_model(None)
+    _CTX["max_nfev"] = max_nfev
     if not base_d.get("ok"):
         raise InputError(f"diagnose: the declared-parameter calibration failed: "
                          f"{base_d.get('message')}")

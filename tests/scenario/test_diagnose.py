@@ -34,10 +34,18 @@ STROKE_EFFECTS = {"swash_rate_limit"}
 """Effects invisible at the constant stroke of a sub-shift: tested on stroke steps."""
 
 
+TRUTH: dict[str, tuple[dict[str, float], float]] = {
+    "hsu_leakage_pressure": ({"p_ref_pa": 5.0e6}, 300.0),
+}
+"""Effect values and load (N·m) of the "measured" rig where the defaults at 100 N·m are too
+weak to see (the leakage rise needs HSU pressure)."""
+
+
 def _run_for(effect: str | None, **kw):
     if effect in STROKE_EFFECTS:
         return synthetic.stroke_steps_run(effect, **kw)
-    return synthetic.subshift_run(effect, **kw)
+    values, load = TRUTH.get(effect or "", ({}, 100.0))
+    return synthetic.subshift_run(effect, values, load_nm=load, **kw)
 
 
 def _affected_channel(d, effect: str) -> str:
