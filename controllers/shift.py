@@ -10,8 +10,11 @@ The paper's sub-shift (PHYSICS.md §1.6), for a shift from range j to range k:
    the present output torque.
 3. **Stroke hold.** The stroke stays at the synchronous point for
    ``t_stroke_d = t_delay + td_off + t_zero`` (paper eq. 26), where ``t_zero`` is the time the
-   off-going pack needs after its valve switches to open, ``a_dis·ln(P_line/P_kiss)``: while
-   it still has capacity, moving the stroke would make the two clutches fight.
+   off-going pack needs after its valve switches until its capacity is gone (below
+   ``residual_fraction`` of its line-pressure capacity): while it still has capacity, moving
+   the stroke makes the two clutches fight. With the pack's fade-out below the kissing pressure
+   (:mod:`hmt_mj.hydraulics`: capacity k·P²/P_kiss there) this is
+   ``a_dis·ln(P_line/P_res)`` with ``P_res = sqrt(residual_fraction·P_line·P_kiss)``.
 4. Then the stroke reverses along the new range's speed-ratio line.
 
 Upshifts 1→2→3→4 and downshifts 4→3→2→1 use the same sequence.
@@ -49,6 +52,7 @@ class ShiftTiming:
     capacity_nm: float
     line_pressure_pa: float
     kiss_pressure_pa: float
+    residual_fraction: float = 0.01
 
     @classmethod
     def from_params(cls, p: Params) -> ShiftTiming:
@@ -66,8 +70,14 @@ class ShiftTiming:
 
     @property
     def t_zero_s(self) -> float:
-        """Time from the off-going valve switching to its pack opening, a_dis·ln(P_l/P_kiss)."""
-        return self.a_dis_s * math.log(self.line_pressure_pa / max(self.kiss_pressure_pa, 1.0))
+        """Time from the off-going valve switching until its capacity is gone, s.
+
+        ``a_dis·ln(P_line/P_res)``, ``P_res = sqrt(residual_fraction·P_line·P_kiss)``: the
+        pressure at which the fading capacity k·P²/P_kiss is ``residual_fraction`` of k·P_line.
+        """
+        p_res = math.sqrt(self.residual_fraction * self.line_pressure_pa
+                          * max(self.kiss_pressure_pa, 1.0))
+        return self.a_dis_s * math.log(self.line_pressure_pa / min(p_res, self.kiss_pressure_pa))
 
     def t_delay_s(self, load_nm: float) -> float:
         """Off-going delay from the torque balance at output torque ``load_nm``, s."""
@@ -250,16 +260,32 @@ class LaunchTcu:
     speed_kp, speed_ki
         Speed-error trim gains, km/h → stroke via the range line's slope (1 and 1/s).
     load_filter_s
-        Averaging window of the output torque for the torque balance, s.
+        Averaging window of the load observer, s. The torque balance needs the torque the
+        clutches carry *during the stroke hold*, when the vehicle neither accelerates nor
+        decelerates: the load, estimated as ``T_out − J_vehicle·dω_out/dt`` (the output torque
+        less the inertia torque that vanishes when the stroke stops), not the output torque
+        itself (which during a deceleration underestimates it and releases the off-going clutch
+        too early).
     upshift_margin_kmh
-        The target speed must exceed the synchronous speed by this before an upshift (and fall
-        below it by this before a downshift), km/h.
+        The speed reference must exceed the synchronous speed by this before an upshift (and
+        fall below it by this before a downshift), km/h.
+    min_dwell_s
+        After a shift, a shift back the other way waits this long after the stroke hold, s
+        (no hunting at the synchronous speed).
     max_range
         Highest range the TCU uses.
     max_stroke_rate
-        Rate limit of the stroke reference, 1/s: after a stroke hold the reference catches up
-        with the target speed at this rate instead of jumping (range 2 needs about 0.5/s to
-        follow 1 km/h/s at 1600 r/min, PHYSICS.md §4).
+        Rate limit of the stroke reference, 1/s (a guard; range 2 needs about 0.5/s to follow
+        1 km/h/s at 1600 r/min, PHYSICS.md §4).
+    max_accel_kmh_s
+        Rate limit of the TCU's own speed reference, km/h/s: after a stroke hold the vehicle
+        has fallen behind the target, and the reference catches up from the actual speed at
+        this acceleration instead of jumping (a jump in range 3, where 0.1 of stroke is
+        1.1 km/h, would kick the vehicle and ring the hydraulic spring).
+    max_jerk_kmh_s2, speed_gain_1_s
+        The speed reference's acceleration moves towards ``speed_gain·(target − reference)``
+        (bounded by ``max_accel``) at no more than this jerk: the catch-up after a hold starts
+        gently, so the output torque does not dive when a decelerating vehicle resumes.
     """
 
     STATES = STATES
@@ -267,8 +293,10 @@ class LaunchTcu:
     def __init__(self, params: Params, stroke: StrokeControl, *, start_range: int = 1,
                  delay: str | float = "balance", leakage_correction: bool = False,
                  speed_kp: float = 0.5, speed_ki: float = 0.5, load_filter_s: float = 0.05,
-                 upshift_margin_kmh: float = 0.0, max_range: int = 4,
-                 max_stroke_rate: float = 1.0) -> None:
+                 upshift_margin_kmh: float = 0.1, max_range: int = 4,
+                 max_stroke_rate: float = 2.0, max_accel_kmh_s: float = 1.5,
+                 max_jerk_kmh_s2: float = 3.0, speed_gain_1_s: float = 4.0,
+                 min_dwell_s: float = 1.0) -> None:
         self.p = params
         self.seq = SubShiftSequencer(ShiftTiming.from_params(params), delay)
         self.stroke = stroke
@@ -280,6 +308,10 @@ class LaunchTcu:
         self.margin = upshift_margin_kmh
         self.max_range = max_range
         self.max_stroke_rate = max_stroke_rate
+        self.max_accel_kmh_s = max_accel_kmh_s
+        self.max_jerk_kmh_s2 = max_jerk_kmh_s2
+        self.speed_gain_1_s = speed_gain_1_s
+        self.min_dwell_s = min_dwell_s
         g = params.gears
         self._sync = {(k, k + 1): sync_stroke(params, k, k + 1) for k in (1, 2, 3)}
         self._kmh_per_sr = None  # set per call from the input speed
@@ -288,6 +320,7 @@ class LaunchTcu:
                          for k in (1, 2, 3, 4)}
         self._s_zero = zero_stroke_odd(params)
         self._g = g
+        self._j_veh = params.vehicle.inertia_at_output_kgm2
         self.reset()
 
     # -- kinematics helpers ------------------------------------------------------------------
@@ -331,11 +364,26 @@ class LaunchTcu:
         self._integ = 0.0
         self._hold = math.nan
         self._ref = self.stroke.istroke0
+        self._v_ref = math.nan
+        self._a_ref = 0.0
+        self._lower = self.start_range
+        self._w_prev = math.nan
+        self._holding = False
+        self._last_dir = 0
+
+    def _observe_load(self, obs: Observation) -> None:
+        """Load observer: output torque less the vehicle's inertia torque, low-passed."""
+        if math.isnan(self._w_prev):
+            acc = 0.0
+        else:
+            acc = (obs.w_out_rad_s - self._w_prev) / self.period_s
+        self._w_prev = obs.w_out_rad_s
+        load = obs.tq_out_nm - self._j_veh * acc
+        self._tq = load if math.isnan(self._tq) else self._tq + self._alpha * (load - self._tq)
 
     def step(self, t_s: float, obs: Observation) -> Command:
         """One TCU period."""
-        self._tq = obs.tq_out_nm if math.isnan(self._tq) else (
-            self._tq + self._alpha * (obs.tq_out_nm - self._tq))
+        self._observe_load(obs)
         seq = self.seq
         w_in = max(obs.w_in_rad_s, 1.0)
         v_target = obs.v_target_kmh
@@ -343,18 +391,46 @@ class LaunchTcu:
         for ev in seq.update(t_s, self._cmd.valves, self.period_s):
             self.events.append({"t_s": t_s, "kind": ev, "text": ev.replace("_", " ")})
         if seq.state == DRIVE:
+            # shift decisions follow the TCU's own speed reference (the stroke follows it too)
             k = seq.range
-            if k < self.max_range and v_target >= self.sync_speed_kmh(k, w_in) + self.margin:
+            v_dec = v_target if math.isnan(self._v_ref) else self._v_ref
+            settled = t_s >= seq.t_hold_end + self.min_dwell_s
+            up = k < self.max_range and v_dec >= self.sync_speed_kmh(k, w_in) + self.margin
+            down = k > 1 and v_dec < self.sync_speed_kmh(k - 1, w_in) - self.margin
+            # no immediate reverse shift: after a shift the range is kept for min_dwell_s
+            last = self._last_dir
+            if up and (settled or last >= 0):
                 self._begin(t_s, k, k + 1, obs)
-            elif k > 1 and v_target < self.sync_speed_kmh(k - 1, w_in) - self.margin:
+            elif down and (settled or last <= 0):
                 self._begin(t_s, k, k - 1, obs)
         if seq.holding_stroke:
+            if self.leakage_correction and t_s < seq.t0 + seq.timing.t_kiss_s - self.period_s:
+                # the leakage offset follows the pressure, which settles while the on-coming
+                # clutch fills; from its kissing point on the stroke must not move (tie-up)
+                self._hold = self.sync_point(self._lower, obs)
             ref = self._hold
+            self._v_ref = math.nan
+            self._holding = True
         else:
             k = seq.range
             sr0, dsr = self._sr_line[k]
             dv_ds = dsr * w_in * self.p.vehicle.tire_radius_m * 3.6  # km/h per unit stroke
+            if math.isnan(self._v_ref):
+                self._v_ref, self._a_ref = v_now, 0.0
+            # speed reference: follows the target with bounded acceleration and jerk
+            a_des = self.speed_gain_1_s * (v_target - self._v_ref)
+            a_des = min(max(a_des, -self.max_accel_kmh_s), self.max_accel_kmh_s)
+            da = self.max_jerk_kmh_s2 * self.period_s
+            self._a_ref = min(max(a_des, self._a_ref - da), self._a_ref + da)
+            self._v_ref += self._a_ref * self.period_s
+            v_target = self._v_ref
             e = v_target - v_now
+            if self._holding:
+                # bumpless transfer out of the hold: the trim starts at the offset between the
+                # held stroke and the new range's line at the present speed
+                self._holding = False
+                self._integ = (self._hold - self.stroke_for_speed(v_target, k, w_in)) * dv_ds
+                self._integ -= self.speed_kp * e
             self._integ += self.speed_ki * e * self.period_s
             trim = (self.speed_kp * e + self._integ) / dv_ds
             ref = self.stroke_for_speed(v_target, k, w_in) + trim
@@ -384,6 +460,8 @@ class LaunchTcu:
 
     def _begin(self, t_s: float, k_from: int, k_to: int, obs: Observation) -> None:
         lower = min(k_from, k_to)
+        self._lower = lower
+        self._last_dir = 1 if k_to > k_from else -1
         self._hold = self.sync_point(lower, obs)
         self._integ = 0.0
         td = self.seq.start(t_s, k_to, self._tq)

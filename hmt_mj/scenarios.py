@@ -88,9 +88,11 @@ def servo_lag_s(p: Params) -> float:
 
 def stroke_control(p: Params, istroke0: float, *, compensated: bool = True,
                    mpi: MPIModel | None = None) -> StrokeControl:
-    """The project's stroke controller for rig ``p``: servo-derived PI (see
-    :mod:`controllers.stroke`), servo-lag feedforward, and the inverse of ``mpi`` (default: the
-    rig's own hysteresis model) unless ``compensated`` is false."""
+    """The project's stroke controller for rig ``p``.
+
+    Servo-derived PI (see :mod:`controllers.stroke`), servo-lag feedforward, and the inverse of
+    ``mpi`` (default: the rig's own hysteresis model) unless ``compensated`` is false.
+    """
     kp, ki = _stroke_pi(p)
     inv = (mpi or mpi_from_params(p.swash)) if compensated else None
     return StrokeControl(inv, kp, ki, TCU_PERIOD_S, istroke0=istroke0, lag_s=servo_lag_s(p),
@@ -294,7 +296,8 @@ def shift_summary(r: RunResult) -> dict[str, Any]:
         out[f"{lab} off_delay_s"] = sm.shift.off_delay_s
     holds = [e for e in r.meta.get("events", []) if e.get("kind") == "shift_command"]
     for e in holds:
-        lab = f"{e.get('from_range', '')}->{e.get('to_range', '')}" if "from_range" in e else "shift"
+        lab = (f"{e.get('from_range', '')}->{e.get('to_range', '')}" if "from_range" in e
+               else "shift")
         out[f"{lab} t_stroke_hold_s"] = e.get("t_stroke_hold_s")
         out[f"{lab} t_delay_computed_s"] = e.get("t_delay_s")
     out["wall_time_s"] = r.meta["wall_time_s"]
@@ -363,16 +366,19 @@ def _launch(p: Params) -> Outcome:
 def _downshift(p: Params) -> Outcome:
     """Deceleration 12 -> 2 km/h over 10 s from range 3 with 120 N·m: 3->2 and 2->1."""
     s3 = float(np.clip(_launch_tcu_stroke(p, 12.0, 3), -1.0, 1.0))
-    hm = build_model(p)
-    tcu = launch_tcu(p, start_range=3, start_istroke=s3, max_range=3)
-    r = simulate(hm, tcu, duration_s=14.0, initial=InitialState(range=3, direction=1,
-                 istroke=s3), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=120.0,
-                 v_target_kmh=lambda t: 12.0 - 10.0 * np.clip((t - 1.0) / 10.0, 0.0, 1.0),
-                 name="downshift-321")
-    m = shift_summary(r)
-    m["final_speed_kmh"] = float(np.mean(r["v_vehicle_kmh"][r.time_s > 13.0]))
-    m["final_range"] = int(r["range"][-1])
-    return Outcome(runs={"downshift-321": r}, metrics={"downshift-321": m})
+    runs, metrics = {}, {}
+    for label, kw in (("paper", {}), ("leakage-corrected", {"leakage_correction": True})):
+        hm = build_model(p)
+        tcu = launch_tcu(p, start_range=3, start_istroke=s3, max_range=3, **kw)
+        r = simulate(hm, tcu, duration_s=14.0, initial=InitialState(range=3, direction=1,
+                     istroke=s3), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=120.0,
+                     v_target_kmh=lambda t: 12.0 - 10.0 * np.clip((t - 1.0) / 10.0, 0.0, 1.0),
+                     name=f"downshift-321-{label}")
+        m = shift_summary(r)
+        m["final_speed_kmh"] = float(np.mean(r["v_vehicle_kmh"][r.time_s > 13.0]))
+        m["final_range"] = int(r["range"][-1])
+        runs[label], metrics[label] = r, m
+    return Outcome(runs=runs, metrics=metrics)
 
 
 def _launch_tcu_stroke(p: Params, v_kmh: float, rng: int) -> float:

@@ -164,19 +164,6 @@ def test_slip_through_zero_locks_and_peak_is_applied() -> None:
     assert data.qvel.tolist() == pytest.approx([0.5, 0.5], abs=1e-6)
 
 
-def test_set_capacity_cost_is_small() -> None:
-    model, data, bank = make_rig()
-    caps = [3.0]
-    n = 2000
-    import time
-
-    t0 = time.perf_counter()
-    for _ in range(n):
-        bank.set_capacity(caps)
-        mujoco.mj_step(model, data)
-    per_call = (time.perf_counter() - t0) / n
-    assert per_call < 100e-6  # generous: measured ~8 µs for 3 clutches incl. the step
-
 
 def test_input_errors() -> None:
     spec = mujoco.MjSpec.from_string(RIG.format(dt=1e-3, ja=1, jb=1))

@@ -7,7 +7,6 @@ import json
 import math
 import sys
 import tempfile
-import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -223,15 +222,10 @@ def test_every_column_of_a_row_matches_the_text() -> None:
 
 
 @needs_bench
-def test_large_csv_loads_fast() -> None:
-    path = BENCH / "hyst-ramp-40s.csv"
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        run = load_run(path)
-        times.append(time.perf_counter() - t0)
+def test_large_csv_loads_whole() -> None:
+    # (its load time is a benchmark: benchmarks/bench_measurement.py)
+    run = load_run(BENCH / "hyst-ramp-40s.csv")
     assert len(run) == 150_001
-    assert min(times) < 1.0, f"load times {times}"
 
 
 @needs_bench
