@@ -189,10 +189,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _record(result: Any, path: Path | None, args: argparse.Namespace,
             metrics: dict[str, Any]) -> Path | None:
-    try:
-        from hmt_mj import record
-    except ImportError:  # the recording module is optional until it lands
-        return None
+    from hmt_mj import record
+
     return record.record_run(result, path, spawn=bool(args.rerun), connect=args.connect,
                              metrics=metrics)
 

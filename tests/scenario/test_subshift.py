@@ -1,0 +1,91 @@
+"""The sub-shift experiments (paper Figs 13-16): interruption reproduced, then removed (issue 4)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hmt_mj.cli import main
+from hmt_mj.params import Params
+from hmt_mj.scenarios import SCENARIOS
+
+P = Params()
+
+
+def metrics(name, label=None):
+    o = SCENARIOS[name].run(P)
+    return o.metrics[label or name]
+
+
+@pytest.fixture(scope="module")
+def nodelay():
+    return metrics("subshift-12-nodelay")
+
+
+def test_nodelay_interrupts_then_shocks(nodelay):
+    # paper Fig 14 / issue 4: dip depth > 0.8, below 20 % of the load for >= 10 ms, then a shock
+    assert nodelay["1→2 dip_depth"] > 0.8
+    assert nodelay["1→2 interruption_time_s"] >= 0.010
+    assert nodelay["1→2 shock"] > 1.0
+
+
+@pytest.mark.parametrize(("name", "delay_s"), [("subshift-12-100nm", 0.11),
+                                                ("subshift-12-300nm", 0.19)])
+def test_torque_balance_delay_removes_the_interruption(name, delay_s, nodelay):
+    m = metrics(name)
+    # paper §3.1: t_delay 0.11 s at 100 N·m and 0.19 s at 300 N·m (issue: ± 0.01 s)
+    assert m["shift t_delay_computed_s"] == pytest.approx(delay_s, abs=0.01)
+    assert m["1→2 off_delay_s"] == pytest.approx(delay_s, abs=0.01)  # what the valves did
+    # issue 4: no interruption, the output torque never below 80 % of the load
+    assert m["1→2 min_torque_ratio"] >= 0.8
+    assert m["1→2 interruption_time_s"] == 0.0
+    if name.endswith("100nm"):
+        # issue 4: peak-to-peak output torque at least 3 times smaller than without the delay
+        assert m["1→2 peak_to_peak_nm"] * 3.0 <= nodelay["1→2 peak_to_peak_nm"]
+
+
+@pytest.fixture(scope="module")
+def launch():
+    return SCENARIOS["launch-15kph"].run(P)
+
+
+def test_launch_reaches_15kph_with_two_shifts_in_the_window(launch):
+    m = launch.metrics["paper"]
+    assert m["final_speed_kmh"] == pytest.approx(15.0, abs=0.2)  # paper: 0 -> 15 km/h
+    assert m["final_range"] == 3  # PHYSICS.md §4: 15 km/h lies in range 3
+    # paper Fig 16: the 1-2 and 2-3 shifts both lie in the t = 6-11 s window
+    assert 6.0 <= m["1→2 t_cmd_s"] <= 11.0 and 6.0 <= m["2→3 t_cmd_s"] <= 11.0
+    # paper: stroke held 0.42 s (1-2) and 0.46 s (2-3); issue 4: within 0.05 s
+    assert m["1->2 t_stroke_hold_s"] == pytest.approx(0.42, abs=0.05)
+    assert m["2->3 t_stroke_hold_s"] == pytest.approx(0.46, abs=0.05)
+    # paper §3.1: output torque 170-180 N·m accelerating, ~120 N·m at constant speed (the
+    # accelerating torque is the assumed inertia's, so only its sign is asserted)
+    assert m["tq_out_accel_mean_nm"] > 130.0
+    assert m["tq_out_const_speed_mean_nm"] == pytest.approx(120.0, rel=0.02)
+
+
+def test_launch_has_no_interruption(launch):
+    # issue 4: the output torque stays above 30 % of the load through each shift
+    for label in ("paper", "leakage-corrected"):
+        m = launch.metrics[label]
+        print(label, {k: m[k] for k in m if "min_torque" in k})
+    m = launch.metrics["paper"]
+    assert m["1→2 min_torque_ratio"] > 0.3
+    assert m["2→3 min_torque_ratio"] > 0.3
+
+
+def test_downshifts_have_no_interruption():
+    m = metrics("downshift-321", "paper")
+    assert m["n_shifts"] == 2 and m["final_range"] == 1
+    # issue 4: the same 30 % assertion as the launch, for 3->2 and 2->1 while decelerating
+    assert m["3→2 min_torque_ratio"] > 0.3
+    assert m["2→1 min_torque_ratio"] > 0.3
+
+
+def test_launch_cli_json(tmp_path, capsys):
+    assert main(["run", "subshift-12-100nm", "--json", "--out", str(tmp_path)]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["metrics"]["subshift-12-100nm"]["n_shifts"] == 1
+    files = d["files"]["subshift-12-100nm"]
+    assert files["result"].endswith(".npz") and files["recording"].endswith(".rrd")
