@@ -8,6 +8,7 @@ argument, and exit status 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as _dt
 import json
 import math
@@ -150,6 +151,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     sc = scenarios.get(args.name)
     p = load_params(args.params)
     outcome = sc.run(p)
+    outcome = dataclasses.replace(
+        outcome, runs={k: scenarios.annotate(r) for k, r in outcome.runs.items()})
     out = Path(args.out)
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     files: dict[str, dict[str, str]] = {}
@@ -164,12 +167,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif args.rerun or args.connect:
         for label, r in outcome.runs.items():
             _record(r, None, args, outcome.metrics.get(label, {}))
+    shifts = outcome.shift_table()
     summary = {"scenario": sc.name, "reference": sc.reference, "description": sc.description,
-               "metrics": outcome.metrics, "files": files, "notes": outcome.notes}
+               "metrics": outcome.metrics, "shifts": shifts, "files": files,
+               "notes": outcome.notes}
     if args.json:
         _dump_json(summary)
         return 0
     print(f"{sc.name}: {sc.description} ({sc.reference})")
+    if shifts:
+        keep = ("run", "shift", "t_cmd_s", "off_delay_s", "t_stroke_hold_s", "min_torque_ratio",
+                "dip_depth", "interruption_time_s", "shock", "peak_to_peak_nm",
+                "peak_jerk_m_s3", "shift_duration_s", "slip_energy_on_j")
+        print_table([{k: r.get(k) for k in keep} for r in shifts], "shift quality")
+        print()
     labels = list(outcome.metrics)
     if len(labels) == 1:
         print_kv(outcome.metrics[labels[0]])

@@ -50,6 +50,22 @@ class Outcome:
     metrics: dict[str, dict[str, Any]]
     notes: list[str] = field(default_factory=list)
 
+    def shift_table(self) -> list[dict[str, Any]]:
+        """One row per shift of every run (the shift-quality table), empty if none shifted."""
+        from hmt_mj.metrics import run_metrics
+
+        rows = []
+        for label, r in self.runs.items():
+            tcu = r.meta.get("tcu_events", r.meta.get("events", []))
+            if not any(e.get("kind") == "shift_command" for e in tcu):
+                continue
+            holds = [e.get("t_stroke_hold_s") for e in tcu
+                     if e.get("kind") == "shift_command" and "t_stroke_hold_s" in e]
+            for k, row in enumerate(run_metrics(r).table()):
+                rows.append({"run": label, **row,
+                             "t_stroke_hold_s": holds[k] if k < len(holds) else None})
+        return rows
+
 
 @dataclass(frozen=True, kw_only=True)
 class Scenario:
@@ -59,6 +75,37 @@ class Scenario:
     description: str
     reference: str
     run: Callable[[Params], Outcome]
+
+
+INTERRUPTION_FRACTION = 0.3
+"""A shift whose output torque falls below this fraction of the load is flagged on the
+timeline as a violation (the launch requirement of issue 4)."""
+
+
+def annotate(r: RunResult) -> RunResult:
+    """The run with its shift events and metric violations in ``meta``, for the timeline.
+
+    Events: the metrics' kiss, release and lock-up next to the TCU's own decisions.
+    """
+    from hmt_mj.metrics import events, run_metrics
+
+    tcu = [e for e in r.meta.get("events", []) if e.get("kind") in ("stroke_hold_end",)]
+    if not any(k.startswith("cmd_cl") for k in r.names):
+        return r
+    try:
+        rm = run_metrics(r)
+    except Exception:  # noqa: BLE001 - a run without shifts has no shift timeline
+        return r
+    evs = sorted(events(r, metrics=rm) + tcu, key=lambda e: e["t_s"])
+    viol = []
+    for m in rm.shifts:
+        if m.min_torque_ratio < INTERRUPTION_FRACTION:
+            viol.append({"t_s": m.t_torque_min_s, "metric": "min_torque_ratio",
+                         "text": f"{m.shift.label}: output torque {m.torque_min_nm:.0f} N·m = "
+                                 f"{100 * m.min_torque_ratio:.0f} % of the load (< "
+                                 f"{100 * INTERRUPTION_FRACTION:.0f} %)"})
+    return RunResult(r.signals, {**r.meta, "events": evs, "violations": viol,
+                                 "tcu_events": list(r.meta.get("events", []))})
 
 
 def _tri(t: np.ndarray | float, period_s: float, lo: float, hi: float) -> Any:
@@ -294,7 +341,8 @@ def shift_summary(r: RunResult) -> dict[str, Any]:
             v = d.get(key, d.get("shift", {}).get(key))
             out[f"{lab} {key}"] = v
         out[f"{lab} off_delay_s"] = sm.shift.off_delay_s
-    holds = [e for e in r.meta.get("events", []) if e.get("kind") == "shift_command"]
+    holds = [e for e in r.meta.get("tcu_events", r.meta.get("events", []))
+             if e.get("kind") == "shift_command" and "t_delay_s" in e]
     for e in holds:
         lab = (f"{e.get('from_range', '')}->{e.get('to_range', '')}" if "from_range" in e
                else "shift")
