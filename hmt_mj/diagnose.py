@@ -141,7 +141,7 @@ def _heldout(obj: Objective, cal: CalibrationResult, folds: np.ndarray) -> list[
             j, r = cal.jac[train], cal.residual[train]
             jtj = j.T @ j
             lam = 1e-6 * float(np.trace(jtj)) / max(jtj.shape[0], 1)
-            step = np.linalg.solve(jtj + lam * np.eye(jtj.shape[0]), -j.T @ r)
+            step = np.linalg.lstsq(jtj + lam * np.eye(jtj.shape[0]), -j.T @ r, rcond=1e-10)[0]
             x_f = np.clip(np.asarray(cal.x) + step, lo, hi)
         else:
             x_f = np.asarray(cal.x)

@@ -35,7 +35,7 @@ STROKE_EFFECTS = {"swash_rate_limit"}
 
 
 TRUTH: dict[str, tuple[dict[str, float], float]] = {
-    "hsu_leakage_pressure": ({"p_ref_pa": 5.0e6}, 300.0),
+    "hsu_leakage_pressure": ({"p_ref_pa": 1.0e7}, 300.0),
 }
 """Effect values and load (N·m) of the "measured" rig where the defaults at 100 N·m are too
 weak to see (the leakage rise needs HSU pressure)."""
