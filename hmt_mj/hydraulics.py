@@ -129,6 +129,8 @@ class ClutchHydraulics:
             if t_s >= sw[i]:
                 spool[i] = self.cmd[i]
                 sw[i] = math.inf
+            elif not spool[i] and p[i] == 0.0:
+                continue  # an empty, closed clutch: nothing changes (most of them, most times)
             if spool[i]:
                 f = fill[i]
                 if f < 1.0:
@@ -153,6 +155,8 @@ class ClutchHydraulics:
                     cap[i] = k_t * pi * fill[i] if clamped[i] else 0.0
                     if fill[i] < 1e-3:
                         clamped[i] = False
+                    if pi < 1.0:  # below 1 Pa the piston is home: empty
+                        p[i] = fill[i] = cap[i] = 0.0
                 else:
                     cap[i] = k_t * pi if clamped[i] else 0.0
         self.q_fill = q_fill

@@ -27,7 +27,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from hmt_mj.clutch import ClutchBank
+from hmt_mj.clutch import FixedRowClutches
 from hmt_mj.errors import InputError, SimulationError
 from hmt_mj.hydraulics import ClutchHydraulics
 from hmt_mj.interface import CLUTCH_NAMES, Command, Controller, Observation
@@ -154,7 +154,7 @@ class Plant:
     __slots__ = ("hm", "model", "data", "ids", "params", "swash", "hyd", "hsu", "bank")
 
     def __init__(self, hm: HmtModel, data: mujoco.MjData, swash: SwashPlate,
-                 hyd: ClutchHydraulics, hsu: HsuCoupling, bank: ClutchBank) -> None:
+                 hyd: ClutchHydraulics, hsu: HsuCoupling, bank: FixedRowClutches) -> None:
         self.hm = hm
         self.model = hm.model
         self.data = data
@@ -176,11 +176,27 @@ class _Recorder:
     def __init__(self, n: int, nv: int) -> None:
         nc = len(CLUTCHES)
         self.qvel = np.empty((n, nv))
-        self.scalars = np.empty((n, len(self.SCALARS)))
-        self.p_cl = np.empty((n, nc))
-        self.cap = np.empty((n, nc))
+        # scalars, then per clutch: piston pressure, capacity, valve command
+        self.scalars = np.empty((n, len(self.SCALARS) + 3 * nc))
         self.tq_cl = np.empty((n, nc))
-        self.cmd = np.empty((n, nc))
+
+    @property
+    def p_cl(self) -> np.ndarray:
+        """Piston pressures, Pa."""
+        k = len(self.SCALARS)
+        return self.scalars[:, k:k + len(CLUTCHES)]
+
+    @property
+    def cap(self) -> np.ndarray:
+        """Capacities, N·m."""
+        k = len(self.SCALARS) + len(CLUTCHES)
+        return self.scalars[:, k:k + len(CLUTCHES)]
+
+    @property
+    def cmd(self) -> np.ndarray:
+        """Valve commands."""
+        k = len(self.SCALARS) + 2 * len(CLUTCHES)
+        return self.scalars[:, k:k + len(CLUTCHES)]
 
 
 def simulate(
@@ -253,7 +269,8 @@ def simulate(
     _steady_state(hm, data, hsu, initial, swash.x, float(w_in_set[0]), float(load_set[0]),
                   hyd.cap)
 
-    bank = ClutchBank(m, data, CLUTCHES)
+    bank = FixedRowClutches(m, data, CLUTCHES)
+    bank.write(hyd.cap)
     from hmt_mj.effects import from_params
 
     effects = from_params(p.effects)
@@ -275,6 +292,10 @@ def simulate(
     cmd.range = initial.range
     hyd.command(0.0, cmd.valves)
     mujoco.mj_forward(m, data)
+    bank.locate_rows()
+    rows = bank.torque_rows
+    efc_force = data.efc_force
+    tq_cl = efc_force[rows].copy()
     mstep = mujoco.mj_step
     t0_wall = time.perf_counter()
     cap = hyd.cap
@@ -301,11 +322,8 @@ def simulate(
         rec.qvel[i] = qvel
         rec.scalars[i] = (swash.x, cmd.u_stroke, cmd.istroke_cmd, hsu.pressure_pa(data),
                           hyd.p_line, tq_out, act_force[act_drive], load_set[i], w_in_set[i],
-                          cmd.state, cmd.range, v_target[i])
-        rec.p_cl[i] = hyd.p
-        rec.cap[i] = cap
-        rec.tq_cl[i] = bank._torque
-        rec.cmd[i] = cmd.valves
+                          cmd.state, cmd.range, v_target[i], *hyd.p, *cap, *cmd.valves)
+        rec.tq_cl[i] = tq_cl
         if i == n - 1:
             break
         # advance the plant over [t, t + plant_dt]
@@ -320,11 +338,11 @@ def simulate(
         hyd.step(t + plant_dt, w_in)
         for e in effects:
             e.before_step(t, plant)
-        bank.set_capacity(cap)
+        bank.write(cap)
         ctrl[act_drive] = w_in_set[i + 1]
         ctrl[act_dyno] = load_set[i + 1]
         mstep(m, data, n_sub)
-        bank.observe()  # reads the step's clutch torques; set_capacity then reads nothing new
+        tq_cl = efc_force[rows]  # the clutch torques of the step just taken (copied above)
         for e in effects:
             e.after_step(t + plant_dt, plant)
         tq_out = j_veh * qacc[d_veh] + load_set[i + 1]
@@ -334,6 +352,7 @@ def simulate(
                                   f"(time is now {data.time:.6f} s)")
         if i % 256 == 0:
             check_warnings(data)
+            bank.locate_rows()  # the friction rows stay where they were
     check_warnings(data)
     wall_s = time.perf_counter() - t0_wall
     meta = dict(meta or {})
