@@ -394,6 +394,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("view", help="open a recording (.rrd), a result (.npz) or a measured run")
     sp.add_argument("target")
     sp.set_defaults(func=cmd_view)
+
+    from hmt_mj import diagnose, sweep
+
+    sweep.add_parser(sub)
+    diagnose.add_parsers(sub)
     return ap
 
 
