@@ -26,7 +26,6 @@ was given: a TCU calibrated on a different rig is modelled by giving it differen
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 from controllers.stroke import StrokeControl
@@ -472,12 +471,3 @@ class LaunchTcu:
                             "from_range": k_from, "to_range": k_to, "t_delay_s": td,
                             "t_stroke_hold_s": self.seq.t_hold_end - t_s, "load_nm": self._tq,
                             "istroke_sync": self._hold})
-
-
-def speed_ramp(v_end_kmh: float, t_ramp_s: float, t_start_s: float = 0.0,
-               v_start_kmh: float = 0.0) -> Callable[[float], float]:
-    """A target speed ramp from ``v_start`` at ``t_start`` to ``v_end`` over ``t_ramp``."""
-    def f(t: float) -> float:
-        x = min(max((t - t_start_s) / t_ramp_s, 0.0), 1.0)
-        return v_start_kmh + (v_end_kmh - v_start_kmh) * x
-    return f

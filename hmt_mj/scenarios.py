@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.shift import LaunchTcu, SubShiftTest, speed_ramp
+from controllers.shift import LaunchTcu, SubShiftTest
 from controllers.stroke import (
     OpenLoopStroke,
     StrokeControl,
@@ -388,11 +388,10 @@ def launch_tcu(p: Params, *, leakage_correction: bool = False, delay: str | floa
 def _launch_run(p: Params, name: str, **kw: Any) -> RunResult:
     hm = build_model(p)
     tcu = launch_tcu(p, **kw)
-    target = speed_ramp(15.0, 15.0)
     return simulate(hm, tcu, duration_s=20.0, initial=InitialState(range=1, direction=1,
                     istroke=0.87), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=120.0,
                     v_target_kmh=lambda t: np.minimum(t / 15.0, 1.0) * 15.0, name=name,
-                    meta={"target": "0 -> 15 km/h in 15 s", "_unused": target is None})
+                    meta={"target": "0 -> 15 km/h in 15 s"})
 
 
 def _launch(p: Params) -> Outcome:
