@@ -815,14 +815,13 @@ def default_mpi() -> MPIModel:
     Features (checked by the tests): dead band 0.04 from rest, branch gap ≈ 0.05 at u = 0.5,
     output ≈ 0.96 at u = 1, ≈ 0.014 held at command 0 after a down-ramp, odd symmetry.
     """
-    # PHYSICS.md §2.6, assumed ("a paper-like parameter set (proposed)"); the paper (§3.1)
-    # reports a dead band of 0.04, a branch gap of 0.05 and 0.016 held at command 0.
-    return MPIModel(
-        r=(0.0, 0.01, 0.02, 0.03, 0.04),
-        w_h=(0.05, 0.10, 0.35, 0.35, 0.15),
-        d=(-0.9, -0.012, 0.0, 0.012, 0.9),
-        w_s=(-0.05, 0.85, 0.15, 0.85, -0.05),
-    )
+    # The values live once, in the parameter set (hmt_mj.params.SwashParams, PHYSICS.md §2.6,
+    # assumed); the paper (§3.1) reports a dead band of 0.04, a branch gap of 0.05 and 0.016
+    # held at command 0.
+    from hmt_mj.params import SwashParams
+
+    sw = SwashParams()
+    return MPIModel(r=sw.mpi_r, w_h=sw.mpi_w_h, d=sw.mpi_d, w_s=sw.mpi_w_s)
 
 
 def load(path: str | Path) -> MPIModel:

@@ -316,15 +316,14 @@ def raise_on_warning(data: mujoco.MjData, where: str) -> None:
     """Raise :class:`SimulationError` if MuJoCo counted any warning in ``data``.
 
     MuJoCo resets an unstable simulation and only warns; a warned run is never a result.
+    (The same check as the HMT loop's, :func:`hmt_mj.sim.check_warnings`.)
     """
-    for i in range(int(mujoco.mjtWarning.mjNWARNING)):
-        w = data.warning[i]
-        if w.number > 0:
-            name = mujoco.mjtWarning(i).name
-            raise SimulationError(
-                f"{where}: MuJoCo warning {name} ({w.number}x, last info {w.lastinfo}) "
-                f"at t = {data.time:.6f} s; the simulation is not trustworthy"
-            )
+    from hmt_mj.sim import check_warnings
+
+    try:
+        check_warnings(data)
+    except SimulationError as exc:
+        raise SimulationError(f"{where}: {exc}") from None
 
 
 # ---------------------------------------------------------------------------------- model
