@@ -142,6 +142,9 @@ def _heldout(obj: Objective, cal: CalibrationResult, folds: np.ndarray) -> list[
             jtj = j.T @ j
             lam = 1e-6 * float(np.trace(jtj)) / max(jtj.shape[0], 1)
             step = np.linalg.lstsq(jtj + lam * np.eye(jtj.shape[0]), -j.T @ r, rcond=1e-10)[0]
+            # a trust region of 10 % of each range: an ill-conditioned direction must not
+            # throw the fold estimate across the box (the step is a local estimate)
+            step = np.clip(step, -0.1 * (hi - lo), 0.1 * (hi - lo))
             x_f = np.clip(np.asarray(cal.x) + step, lo, hi)
         else:
             x_f = np.asarray(cal.x)
