@@ -95,6 +95,17 @@ rows already in the table or the journal are not run again (an interrupt loses o
 flight). A table or journal from a different spec (another hash of the runs) is refused unless
 ``--fresh`` is given.
 
+Executors
+---------
+The local pool is a :class:`concurrent.futures.ProcessPoolExecutor` (``forkserver`` start
+method where available, else ``spawn``: no MuJoCo state is ever forked; each run builds its
+model inside the worker). Its workers ignore Ctrl-C: on an interrupt the queued runs are
+dropped, the ones in flight finish and are journalled, and the command exits with status 130.
+Dask (``pip install "hmt-mj[dask]"``) runs each run as one task (``pure=False``) on workers with
+one thread each; the workers of an existing cluster need the same hmt-mj, MuJoCo and NumPy as
+the client for the rows to be identical. A script that calls :func:`run_sweep` must guard its
+entry point with ``if __name__ == "__main__":`` (the workers import the main module).
+
 Analyses
 --------
 ``[[analysis]]`` tables post-process the table (:func:`analyse`); ``hmt-mj sweep`` prints them
@@ -788,17 +799,14 @@ def _subshift(p: Any, p_tcu: Any, load_nm: float, delay: str | float) -> Any:
     if p_tcu is p:
         return scenarios.run_subshift(p, "subshift", load_nm=load_nm, delay=delay)
     from controllers.shift import SubShiftTest
-    from controllers.stroke import StrokeControl, pi_gains_from_servo
     from hmt_mj.kinematics import sync_stroke
     from hmt_mj.model import build_model
     from hmt_mj.sim import InitialState, simulate
-    from hmt_mj.swash import mpi_from_params
     from hmt_mj.units import RPM_TO_RAD_S
 
-    kp, ki = pi_gains_from_servo(p_tcu.swash.servo_wn_rad_s, p_tcu.swash.servo_zeta)
+    # as run_subshift, with the TCU (sequencer and stroke control) built on p_tcu
     s_sync = sync_stroke(p_tcu, 1, 2)
-    ctl = StrokeControl(mpi_from_params(p_tcu.swash), kp, ki, scenarios.TCU_PERIOD_S,
-                        istroke0=s_sync)
+    ctl = scenarios.stroke_control(p_tcu, s_sync)
     tcu = SubShiftTest(p_tcu, ctl, s_sync, 1, 2, scenarios.SHIFT_T0_S, delay=delay)
     return simulate(build_model(p), tcu, duration_s=2.5,
                     initial=InitialState(range=1, direction=1, istroke=s_sync),

@@ -326,3 +326,14 @@ def test_a_second_sweep_on_the_same_table_is_refused(tmp_path):
     lock.write_text("999999999", encoding="utf-8")  # a stale lock is taken over
     assert not sweep.run_sweep(s, out, progress=False, limit=0).complete
     assert not lock.exists()
+
+
+def test_nominal_tcu_path_is_run_subshift_when_the_rig_is_nominal():
+    from hmt_mj.params import Params
+    from hmt_mj.scenarios import run_subshift, shift_summary
+
+    p = Params()
+    a = shift_summary(sweep._subshift(p, Params(), 300.0, "balance"))  # the TCU built apart
+    b = shift_summary(run_subshift(p, load_nm=300.0, delay="balance"))
+    a.pop("wall_time_s"), b.pop("wall_time_s")
+    assert a == b
