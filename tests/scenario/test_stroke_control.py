@@ -57,7 +57,7 @@ def test_without_compensator_misses_the_command_both_ways(steps):
 def test_with_compensator_settles_within_0p005(steps):
     # issue 3: with the compensator the stroke settles within 0.005 of the command
     r = steps.runs["with"]
-    for i0, i1 in step_windows(r):
+    for _, i1 in step_windows(r):
         e = r["istroke"][i1 - 1500:i1] - r["istroke_cmd"][i1 - 1500:i1]
         assert np.max(np.abs(e)) < 0.005
     assert steps.metrics["with"]["mean_plateau_s"] < 0.05  # no plateau

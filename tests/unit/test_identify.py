@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import time
 from pathlib import Path
 
@@ -18,7 +19,8 @@ from hmt_mj.identify import (
     ramp_test_input,
 )
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared"
+SHARED = Path(os.environ.get("HMT_MJ_SHARED")
+              or Path(__file__).resolve().parents[2].parent / "shared")
 BENCH_CSV = SHARED / "bench" / "hyst-ramp-40s.csv"
 
 # Paper (PHYSICS.md §3.1): "NCCP = 0.99 over 0–150 s". The RMS bound 0.025 is half the

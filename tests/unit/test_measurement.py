@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import sys
 import tempfile
 import warnings
@@ -33,7 +34,8 @@ from hmt_mj.measurement import (
 )
 from hmt_mj.units import BAR_TO_PA, RPM_TO_RAD_S
 
-BENCH = Path(__file__).resolve().parents[2].parent / "shared" / "bench"
+SHARED = os.environ.get("HMT_MJ_SHARED") or Path(__file__).resolve().parents[2].parent / "shared"
+BENCH = Path(SHARED) / "bench"
 BENCH_RUNS = sorted(p.stem for p in BENCH.glob("*.json")) if BENCH.is_dir() else []
 needs_bench = pytest.mark.skipif(
     not BENCH_RUNS, reason=f"bench datasets not found at {BENCH} (shared/bench is not checked out)"
