@@ -57,16 +57,25 @@ def full_loop(duration_s: float = 20.0) -> tuple[float, float]:
 def main() -> None:
     """Run the benchmark and print the ratios."""
     p = Params()
-    bare = np.median([bare_steps_per_s() for _ in range(3)])
-    loop, wall20 = zip(*[full_loop() for _ in range(3)], strict=True)
-    loop_sps, wall_20 = float(np.median(loop)), float(np.median(wall20))
+    # paired, interleaved measurements: this machine is shared and noisy, a ratio of two
+    # measurements taken seconds apart is what can be compared
+    bares, loops, walls = [], [], []
+    for _ in range(5):
+        bares.append(bare_steps_per_s())
+        sps, wall = full_loop()
+        loops.append(sps)
+        walls.append(wall)
+    ratios = [lo / b for lo, b in zip(loops, bares, strict=True)]
+    bare = float(np.median(bares))
+    loop_sps, wall_20 = float(np.median(loops)), float(np.median(walls))
+    print(f"paired full-loop/bare ratios: {', '.join(f'{r:.3f}' for r in ratios)}")
     launch = _launch_run(p, "launch-15kph-bench")
     launch_wall = launch.meta["wall_time_s"]
     n_launch = 20.0 / p.sim.dt_s
     print(f"timestep {p.sim.dt_s:g} s, controller at {1 / p.sim.plant_dt_s:.0f} Hz")
     print(f"bare mj_step           : {bare:10.0f} steps/s  ({bare * p.sim.dt_s:.1f} x real time)")
-    print(f"full loop (1 kHz TCU)  : {loop_sps:10.0f} steps/s  ratio to bare {loop_sps / bare:.3f}"
-          f"  (target >= 0.8)")
+    print(f"full loop (1 kHz TCU)  : {loop_sps:10.0f} steps/s  ratio to bare "
+          f"{float(np.median(ratios)):.3f} (median of pairs; target >= 0.8)")
     print(f"20 s run, full loop    : {wall_20:6.2f} s wall  (target <= 2 s; ratio "
           f"{wall_20 / 2.0:.2f})")
     print(f"launch-15kph (20 s)    : {launch_wall:6.2f} s wall  (target <= 3 s; ratio "

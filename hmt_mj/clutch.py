@@ -444,14 +444,14 @@ class ClutchBank:
             fl[t] = e
 
 
-class FixedRowClutches:
+class FastClutches:
     """Lean run-time access to a model's clutches for a loop that steps many at once.
 
-    Every clutch keeps a tiny floor capacity ``floor_nm`` (1e-6 N·m: no measurable torque), so
-    MuJoCo always creates one friction row per clutch, in tendon order, right after the
-    equality rows. Capacities are then written as one slice and the transmitted torques read
-    as one slice of ``efc_force``, with no per-clutch Python: the simulation loop's hot path.
-    No break-away factor (``peak`` = 1); use :class:`ClutchBank` for that.
+    Capacities are written as one slice of ``tendon_frictionloss`` and the transmitted torques
+    read from the friction rows of ``efc_force`` (MuJoCo creates a row only for a clutch with
+    a capacity, so the rows are matched by ``efc_id``). No break-away factor (``peak`` = 1);
+    use :class:`ClutchBank` for that. A disengaged clutch has no row, which keeps the solver
+    cheaper than a floor capacity would (measured: +1.7 µs per step for four floor rows).
 
     Parameters
     ----------
@@ -459,63 +459,49 @@ class FixedRowClutches:
         The compiled model and its data.
     names
         Clutch names; their tendons must have consecutive ids in this order.
-    floor_nm
-        Capacity written for a disengaged clutch, N·m.
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, names: Sequence[str],
-                 floor_nm: float = 1e-6) -> None:
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData,
+                 names: Sequence[str]) -> None:
         tids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, clutch_tendon_name(n))
                 for n in names]
         if min(tids) < 0 or tids != list(range(tids[0], tids[0] + len(tids))):
-            raise InputError(f"FixedRowClutches: clutch tendons {names} must exist with "
+            raise InputError(f"FastClutches: clutch tendons {names} must exist with "
                              f"consecutive ids, got {tids}")
-        self._model, self._data = model, data
+        self._data = data
         self._n = len(tids)
         self._t0 = tids[0]
         self._fl = model.tendon_frictionloss[tids[0]:tids[0] + len(tids)]
-        self._floor = float(floor_nm)
-        self._fl[:] = np.maximum(self._fl, self._floor)
-        self._tids = tids
-        self._row0 = -1
+        self.torque: list[float] = [0.0] * self._n
+        """Clutch torques (on joint a) of the last step read, N·m."""
 
     def write(self, caps_nm: Sequence[float]) -> None:
-        """Write every clutch's capacity (values below the floor become the floor), N·m."""
-        f = self._floor
-        self._fl[:] = [c if c > f else f for c in caps_nm]
+        """Write every clutch's capacity, N·m (0 or less: disengaged)."""
+        self._fl[:] = caps_nm
 
-    def locate_rows(self) -> None:
-        """Find (and check) the clutches' friction rows after a forward pass or step.
-
-        Raises
-        ------
-        SimulationError
-            If the rows are not the clutches' in tendon order.
-        """
-        from hmt_mj.errors import SimulationError
-
+    def read(self) -> list[float]:
+        """Read the clutch torques of the step just taken into :attr:`torque` (a new list)."""
         d = self._data
-        r0 = int(d.ne)
-        rows = slice(r0, r0 + self._n)
-        if (d.nf < self._n or not np.all(d.efc_type[rows] == _FRICTION_TENDON)
-                or d.efc_id[rows].tolist() != self._tids):
-            raise SimulationError("FixedRowClutches: the clutch friction rows are not where "
-                                  "expected (another friction loss in the model?)")
-        self._row0 = r0
-
-    @property
-    def torque_rows(self) -> slice:
-        """The slice of ``data.efc_force`` holding the clutch torques (on joint a), N·m."""
-        return slice(self._row0, self._row0 + self._n)
+        out = [0.0] * self._n
+        nf = d.nf
+        if nf:
+            ne = d.ne
+            t0, n = self._t0, self._n
+            for k, f in zip(d.efc_id[ne:ne + nf].tolist(), d.efc_force[ne:ne + nf].tolist(),
+                            strict=True):
+                j = k - t0
+                if 0 <= j < n:
+                    out[j] = f
+        self.torque = out
+        return out
 
     def state(self, i: int) -> tuple[float, float, bool]:
         """``(slip speed [rad/s], torque [N·m], locked)`` of clutch ``i``, as plain values.
 
-        The slip is the tendon velocity of the last step; "locked" means the friction row is
+        The slip is the tendon velocity of the last step; "locked" means the friction row was
         not saturated.
         """
-        d = self._data
-        slip = float(d.ten_velocity[self._t0 + i])
-        f = float(d.efc_force[self._row0 + i]) if self._row0 >= 0 else 0.0
+        slip = float(self._data.ten_velocity[self._t0 + i])
+        f = self.torque[i]
         cap = float(self._fl[i])
-        return slip, f, cap > self._floor and abs(f) < (1.0 - 1e-6) * cap
+        return slip, f, cap > 0.0 and abs(f) < (1.0 - 1e-6) * cap

@@ -18,6 +18,7 @@ warning raises :class:`~hmt_mj.errors.SimulationError`: it is never returned as 
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -27,7 +28,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from hmt_mj.clutch import FixedRowClutches
+from hmt_mj.clutch import FastClutches
 from hmt_mj.errors import InputError, SimulationError
 from hmt_mj.hydraulics import ClutchHydraulics
 from hmt_mj.interface import CLUTCH_NAMES, Command, Controller, Observation
@@ -154,7 +155,7 @@ class Plant:
     __slots__ = ("hm", "model", "data", "ids", "params", "swash", "hyd", "hsu", "bank")
 
     def __init__(self, hm: HmtModel, data: mujoco.MjData, swash: SwashPlate,
-                 hyd: ClutchHydraulics, hsu: HsuCoupling, bank: FixedRowClutches) -> None:
+                 hyd: ClutchHydraulics, hsu: HsuCoupling, bank: FastClutches) -> None:
         self.hm = hm
         self.model = hm.model
         self.data = data
@@ -174,11 +175,16 @@ class _Recorder:
                "v_target_kmh")
 
     def __init__(self, n: int, nv: int) -> None:
-        nc = len(CLUTCHES)
-        self.qvel = np.empty((n, nv))
-        # scalars, then per clutch: piston pressure, capacity, valve command
-        self.scalars = np.empty((n, len(self.SCALARS) + 3 * nc))
-        self.tq_cl = np.empty((n, nc))
+        # rows appended during the run (a list append is cheaper than a numpy row write)
+        self.qvel_rows: list[list[float]] = []
+        self.rows: list[tuple[float, ...]] = []  # scalars, then per clutch p, capacity, valve
+        self.tq_rows: list[list[float]] = []
+
+    def stack(self) -> None:
+        """Turn the rows into arrays once the run is over."""
+        self.qvel = np.array(self.qvel_rows)
+        self.scalars = np.array(self.rows, dtype=float)
+        self.tq_cl = np.array(self.tq_rows)
 
     @property
     def p_cl(self) -> np.ndarray:
@@ -269,7 +275,7 @@ def simulate(
     _steady_state(hm, data, hsu, initial, swash.x, float(w_in_set[0]), float(load_set[0]),
                   hyd.cap)
 
-    bank = FixedRowClutches(m, data, CLUTCHES)
+    bank = FastClutches(m, data, CLUTCHES)
     bank.write(hyd.cap)
     from hmt_mj.effects import from_params
 
@@ -292,38 +298,46 @@ def simulate(
     cmd.range = initial.range
     hyd.command(0.0, cmd.valves)
     mujoco.mj_forward(m, data)
-    bank.locate_rows()
-    rows = bank.torque_rows
-    efc_force = data.efc_force
-    tq_cl = efc_force[rows].copy()
+    tq_cl = bank.read()
+    bank_read = bank.read
     mstep = mujoco.mj_step
     t0_wall = time.perf_counter()
     cap = hyd.cap
     tq_out = float(load_set[0])
+    # hot path: bound methods and plain lists; rows are appended and stacked after the run
+    swash_step, hyd_step, hyd_command = swash.step, hyd.step, hyd.command
+    set_stroke, pressure = hsu.set_stroke, hsu.pressure_pa
+    bank_write, ctl_step = bank.write, controller.step
+    w_set, l_set, v_set = w_in_set.tolist(), load_set.tolist(), v_target.tolist()
+    qv_rows, rows, tq_rows = rec.qvel_rows, rec.rows, rec.tq_rows
+    p_cl = hyd.p
+    gc_was_enabled = gc.isenabled()
+    gc.disable()  # the row lists only grow; collecting them every few thousand appends costs
     for i in range(n):
         t = i * plant_dt
         w_in = qvel[d_in]
+        p_hsu = pressure(data)
         if i % n_ctrl == 0:
             obs.t_s = t
             obs.w_in_rad_s = w_in
             obs.w_out_rad_s = qvel[d_out]
             obs.w_motor_rad_s = qvel[d_mot]
             obs.istroke = swash.x
-            obs.p_hsu_pa = hsu.pressure_pa(data)
+            obs.p_hsu_pa = p_hsu
             obs.p_line_pa = hyd.p_line
-            obs.p_clutch_pa = list(hyd.p)
+            obs.p_clutch_pa = list(p_cl)
             obs.tq_out_nm = tq_out
             obs.tq_in_nm = act_force[act_drive]
-            obs.tq_load_nm = load_set[i]
-            obs.v_target_kmh = v_target[i]
-            cmd = controller.step(t, obs)
-            hyd.command(t, cmd.valves)
+            obs.tq_load_nm = l_set[i]
+            obs.v_target_kmh = v_set[i]
+            cmd = ctl_step(t, obs)
+            hyd_command(t, cmd.valves)
         # record the state at t (before advancing)
-        rec.qvel[i] = qvel
-        rec.scalars[i] = (swash.x, cmd.u_stroke, cmd.istroke_cmd, hsu.pressure_pa(data),
-                          hyd.p_line, tq_out, act_force[act_drive], load_set[i], w_in_set[i],
-                          cmd.state, cmd.range, v_target[i], *hyd.p, *cap, *cmd.valves)
-        rec.tq_cl[i] = tq_cl
+        qv_rows.append(qvel.tolist())
+        rows.append((swash.x, cmd.u_stroke, cmd.istroke_cmd, p_hsu, hyd.p_line, tq_out,
+                     act_force[act_drive], l_set[i], w_set[i], cmd.state, cmd.range, v_set[i],
+                     *p_cl, *cap, *cmd.valves))
+        tq_rows.append(tq_cl)
         if i == n - 1:
             break
         # advance the plant over [t, t + plant_dt]
@@ -333,26 +347,28 @@ def simulate(
             for e in effects:
                 e.before_plant(t, plant, pcmd)
             if pcmd.valves != cmd.valves:
-                hyd.command(t, pcmd.valves)
-        hsu.set_stroke(data, swash.step(pcmd.u_stroke))
-        hyd.step(t + plant_dt, w_in)
+                hyd_command(t, pcmd.valves)
+        set_stroke(data, swash_step(pcmd.u_stroke))
+        hyd_step(t + plant_dt, w_in)
         for e in effects:
             e.before_step(t, plant)
-        bank.write(cap)
-        ctrl[act_drive] = w_in_set[i + 1]
-        ctrl[act_dyno] = load_set[i + 1]
+        bank_write(cap)
+        ctrl[act_drive] = w_set[i + 1]
+        ctrl[act_dyno] = l_set[i + 1]
         mstep(m, data, n_sub)
-        tq_cl = efc_force[rows]  # the clutch torques of the step just taken (copied above)
+        tq_cl = bank_read()  # the clutch torques of the step just taken
         for e in effects:
             e.after_step(t + plant_dt, plant)
-        tq_out = j_veh * qacc[d_veh] + load_set[i + 1]
+        tq_out = j_veh * qacc[d_veh] + l_set[i + 1]
         if abs(data.time - (t + plant_dt)) > 0.5 * dt:
             check_warnings(data)
             raise SimulationError(f"MuJoCo reset the simulation at t = {t:.6f} s "
                                   f"(time is now {data.time:.6f} s)")
         if i % 256 == 0:
             check_warnings(data)
-            bank.locate_rows()  # the friction rows stay where they were
+    if gc_was_enabled:
+        gc.enable()
+    rec.stack()
     check_warnings(data)
     wall_s = time.perf_counter() - t0_wall
     meta = dict(meta or {})
