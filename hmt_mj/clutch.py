@@ -472,28 +472,53 @@ class FastClutches:
         self._n = len(tids)
         self._t0 = tids[0]
         self._fl = model.tendon_frictionloss[tids[0]:tids[0] + len(tids)]
+        # friction rows come in tendon order, one per tendon with a capacity > 0; the model's
+        # only friction losses must be the clutches' (checked at the first read)
+        if np.any(model.dof_frictionloss > 0.0) or np.count_nonzero(
+                model.tendon_frictionloss) > np.count_nonzero(self._fl):
+            raise InputError("FastClutches: the model has friction losses other than the "
+                             "clutches'")
+        self._engaged: list[int] = []
         self.torque: list[float] = [0.0] * self._n
         """Clutch torques (on joint a) of the last step read, N·m."""
 
     def write(self, caps_nm: Sequence[float]) -> None:
         """Write every clutch's capacity, N·m (0 or less: disengaged)."""
         self._fl[:] = caps_nm
+        self._engaged = [j for j, c in enumerate(caps_nm) if c > 0.0]
 
     def read(self) -> list[float]:
-        """Read the clutch torques of the step just taken into :attr:`torque` (a new list)."""
+        """Read the clutch torques of the step just taken into :attr:`torque` (a new list).
+
+        The friction rows follow the equality rows, one per engaged clutch in tendon order.
+        """
         d = self._data
         out = [0.0] * self._n
-        nf = d.nf
-        if nf:
+        eng = self._engaged
+        if eng:
             ne = d.ne
-            t0, n = self._t0, self._n
-            for k, f in zip(d.efc_id[ne:ne + nf].tolist(), d.efc_force[ne:ne + nf].tolist(),
-                            strict=True):
-                j = k - t0
-                if 0 <= j < n:
-                    out[j] = f
+            for j, f in zip(eng, d.efc_force[ne:ne + len(eng)].tolist(), strict=True):
+                out[j] = f
         self.torque = out
         return out
+
+    def check_rows(self) -> None:
+        """Check that the friction rows are the engaged clutches'.
+
+        Cheap enough to call now and then, too dear for every step.
+
+        Raises
+        ------
+        InputError
+            If they are not.
+        """
+        d = self._data
+        ne, eng = d.ne, self._engaged
+        ids = d.efc_id[ne:ne + len(eng)].tolist()
+        if d.nf != len(eng) or ids != [self._t0 + j for j in eng] or (
+                eng and not np.all(d.efc_type[ne:ne + len(eng)] == _FRICTION_TENDON)):
+            raise InputError(f"FastClutches: friction rows {ids} are not the engaged clutches "
+                             f"{eng}")
 
     def state(self, i: int) -> tuple[float, float, bool]:
         """``(slip speed [rad/s], torque [N·m], locked)`` of clutch ``i``, as plain values.

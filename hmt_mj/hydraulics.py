@@ -98,6 +98,8 @@ class ClutchHydraulics:
     def command(self, t_s: float, valves: Sequence[int]) -> None:
         """Apply valve commands (0/1 per clutch) given at time ``t_s``."""
         cmd = self.cmd
+        if valves == cmd:
+            return  # nothing changed (the usual case: commands change at shifts only)
         for i in range(self.n):
             v = valves[i]
             if v != cmd[i]:

@@ -366,6 +366,7 @@ def simulate(
                                   f"(time is now {data.time:.6f} s)")
         if i % 256 == 0:
             check_warnings(data)
+            bank.check_rows()
     if gc_was_enabled:
         gc.enable()
     rec.stack()
