@@ -453,7 +453,7 @@ class MPIStream:
     and ``post`` = identity. Built by :meth:`MPIModel.stream` or :meth:`MPIInverse.stream`.
     """
 
-    __slots__ = ("_r", "_w", "_z", "_z_init", "_pre", "_post")
+    __slots__ = ("_r", "_w", "_z", "_z_init", "_pre", "_post", "_pre_t", "_post_t", "_rw")
 
     def __init__(
         self,
@@ -465,10 +465,14 @@ class MPIStream:
     ) -> None:
         self._r = [float(v) for v in r]
         self._w = [float(v) for v in w]
+        self._rw = tuple(zip(range(len(self._r)), self._r, self._w, strict=True))
         self._z_init = [float(v) for v in z0]
         self._z = list(self._z_init)
         self._pre = pre
         self._post = post
+        # the piecewise-linear maps as plain tuples (no attribute lookups per sample)
+        self._pre_t = None if pre is None else (pre.d, pre.v, pre.s, pre.b)
+        self._post_t = None if post is None else (post.d, post.v, post.s, post.b)
 
     @property
     def memory(self) -> tuple[float, ...]:
@@ -492,28 +496,29 @@ class MPIStream:
         float
             Output sample.
         """
-        pre = self._pre
+        pre = self._pre_t
         if pre is not None:
-            k = bisect.bisect_right(pre.d, x)
-            x = pre.v[k] + pre.s[k] * (x - pre.b[k])
+            d, v, s, b = pre
+            k = bisect.bisect_right(d, x)
+            x = v[k] + s[k] * (x - b[k])
         z = self._z
         acc = 0.0
-        i = 0
-        for r, w in zip(self._r, self._w, strict=False):
-            lo = x - r
-            hi = x + r
+        for i, r, w in self._rw:
             y = z[i]
+            hi = x + r
             if y > hi:
                 y = hi
-            if y < lo:
-                y = lo
+            else:
+                lo = x - r
+                if y < lo:
+                    y = lo
             z[i] = y
             acc += w * y
-            i += 1
-        post = self._post
+        post = self._post_t
         if post is not None:
-            k = bisect.bisect_right(post.d, acc)
-            return post.v[k] + post.s[k] * (acc - post.b[k])
+            d, v, s, b = post
+            k = bisect.bisect_right(d, acc)
+            return v[k] + s[k] * (acc - b[k])
         return acc
 
 
