@@ -251,7 +251,7 @@ class HsuCoupling:
         s = -1.0 if istroke < -1.0 else (1.0 if istroke > 1.0 else istroke)
         ds = s - self.stroke
         if ds != 0.0:
-            shift = ds * self._cp * data.qpos[self._q_pump]
+            shift = ds * self._cp * float(data.qpos[self._q_pump])
             ls = self._m.tendon_lengthspring[self._ten]
             ls[0] += shift
             ls[1] += shift
@@ -268,7 +268,7 @@ class HsuCoupling:
 
     def pressure_pa(self, data: mujoco.MjData) -> float:
         """Pressure difference ΔP in Pa (positive: the pump delivers on port A at + stroke)."""
-        ls = self._m.tendon_lengthspring[self._ten, 0]
+        ls = float(self._m.tendon_lengthspring[self._ten, 0])
         return (float(data.ten_length[self._ten]) - ls) * float(
             self._m.tendon_stiffness[self._ten]) * 1e6
 

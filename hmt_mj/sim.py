@@ -315,25 +315,26 @@ def simulate(
     gc.disable()  # the row lists only grow; collecting them every few thousand appends costs
     for i in range(n):
         t = i * plant_dt
-        w_in = qvel[d_in]
+        qv = qvel.tolist()  # plain floats from here on (numpy scalars cost 5x per operation)
+        w_in = qv[d_in]
         p_hsu = pressure(data)
         if i % n_ctrl == 0:
             obs.t_s = t
             obs.w_in_rad_s = w_in
-            obs.w_out_rad_s = qvel[d_out]
-            obs.w_motor_rad_s = qvel[d_mot]
+            obs.w_out_rad_s = qv[d_out]
+            obs.w_motor_rad_s = qv[d_mot]
             obs.istroke = swash.x
             obs.p_hsu_pa = p_hsu
             obs.p_line_pa = hyd.p_line
             obs.p_clutch_pa = list(p_cl)
             obs.tq_out_nm = tq_out
-            obs.tq_in_nm = act_force[act_drive]
+            obs.tq_in_nm = float(act_force[act_drive])
             obs.tq_load_nm = l_set[i]
             obs.v_target_kmh = v_set[i]
             cmd = ctl_step(t, obs)
             hyd_command(t, cmd.valves)
         # record the state at t (before advancing)
-        qv_rows.append(qvel.tolist())
+        qv_rows.append(qv)
         rows.append((swash.x, cmd.u_stroke, cmd.istroke_cmd, p_hsu, hyd.p_line, tq_out,
                      act_force[act_drive], l_set[i], w_set[i], cmd.state, cmd.range, v_set[i],
                      *p_cl, *cap, *cmd.valves))
@@ -359,7 +360,7 @@ def simulate(
         tq_cl = bank_read()  # the clutch torques of the step just taken
         for e in effects:
             e.after_step(t + plant_dt, plant)
-        tq_out = j_veh * qacc[d_veh] + l_set[i + 1]
+        tq_out = j_veh * float(qacc[d_veh]) + l_set[i + 1]
         if abs(data.time - (t + plant_dt)) > 0.5 * dt:
             check_warnings(data)
             raise SimulationError(f"MuJoCo reset the simulation at t = {t:.6f} s "

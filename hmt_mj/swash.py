@@ -28,8 +28,8 @@ def second_order_zoh(wn_rad_s: float, zeta: float, dt_s: float) -> tuple[
     """
     wn, z = wn_rad_s, zeta
     a = np.array([[0.0, 1.0, 0.0], [-wn * wn, -2.0 * z * wn, wn * wn], [0.0, 0.0, 0.0]])
-    e = expm(a * dt_s)
-    return (e[0, 0], e[0, 1], e[1, 0], e[1, 1]), (e[0, 2], e[1, 2])
+    e = expm(a * dt_s).tolist()  # plain floats: numpy scalars would slow every sample 5x
+    return (e[0][0], e[0][1], e[1][0], e[1][1]), (e[0][2], e[1][2])
 
 
 def servo_discrete(sw: SwashParams, dt_s: float) -> tuple[
