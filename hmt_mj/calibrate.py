@@ -26,8 +26,18 @@ A free parameter is named ``section.field`` (``clutch.mu``) or ``effects.NAME.fi
 bounds default to its start value × [0.5, 2] intersected with the field's ``lo``/``hi``
 metadata (effect fields: their ``lo``/``hi`` metadata). The solver works in ``u ∈ [0, 1]``
 (``x = lo + u·(hi − lo)``, or logarithmic when ``hi/lo > 20``) so that one finite-difference
-step (``diff_step``, default 0.02 of the range) is large enough to see time parameters move
-across the 1 ms plant grid.
+step (``diff_step``, default 0.02 of the range, absolute in ``u``: :func:`fd_jacobian`) is large
+enough to see time parameters move across the 1 ms plant grid.
+
+Search, then polish
+-------------------
+The replayed plant is piecewise (1 ms plant steps, valve ticks), and a time parameter shifts
+edges of the signals: the cost is V-shaped around its optimum, and a Gauss–Newton model built
+from a finite difference there predicts almost no step (the changed residual is nearly
+orthogonal to the current one), so the solver stops at ``xtol`` far from the optimum. A short
+derivative-free compass search (:func:`pattern_search`, ``search_evals``) runs first; the
+least-squares solver then polishes from its best point and provides the Jacobian for the
+intervals.
 
 Residual and weights
 --------------------
@@ -415,11 +425,14 @@ class Objective:
     def residual_u(self, u: np.ndarray) -> np.ndarray:
         """The weighted residual at solver coordinates ``u`` (records the cost trace)."""
         x = [f.to_x(float(v)) for f, v in zip(self.free, u, strict=True)]
+        n0 = self.n_sims
         try:
             r = self.residual(x)
         except SimulationError:
             r = np.full(self.weight.size, 1e3)
-        self.trace.append(float(np.dot(r, r)))
+            self.n_sims += len(self.runs)
+        if self.n_sims != n0:  # a cached point is not a new evaluation
+            self.trace.append(float(np.dot(r, r)))
         return r
 
     def tau(self, x: Sequence[float]) -> float:
@@ -587,10 +600,70 @@ def intervals(jac: np.ndarray, residual: np.ndarray, tau: float,
     return se, half, corr
 
 
+def pattern_search(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, f0: float, *,
+                   step: float = 0.02, min_step: float | None = None, max_evals: int = 24,
+                   dims: Sequence[int] | None = None) -> tuple[np.ndarray, float]:
+    """Derivative-free compass search of ``|fun(u)|²`` on the box ``[0, 1]^k``.
+
+    Each coordinate in ``dims`` is tried at ``u_i ± s_i`` (the last successful direction
+    first); a success moves there and doubles ``s_i`` (at most 0.25), a failure of both
+    directions halves it. Ends when every ``s_i < min_step`` (default ``step/8``) or after
+    ``max_evals`` evaluations. Returns the best point and its cost.
+    """
+    u = np.array(u0, dtype=float)
+    f = float(f0)
+    dims = list(range(u.size)) if dims is None else list(dims)
+    lo_step = step / 8.0 if min_step is None else min_step
+    s = dict.fromkeys(dims, step)
+    sign = dict.fromkeys(dims, -1.0)
+    n = 0
+    while n < max_evals and any(s[i] >= lo_step for i in dims):
+        for i in dims:
+            if s[i] < lo_step or n >= max_evals:
+                continue
+            moved = False
+            for sg in (sign[i], -sign[i]):
+                v = u.copy()
+                v[i] = min(max(u[i] + sg * s[i], 0.0), 1.0)
+                if v[i] == u[i] or n >= max_evals:
+                    continue
+                r = fun(v)
+                n += 1
+                fv = float(np.dot(r, r))
+                if fv < f:
+                    u, f, sign[i], moved = v, fv, sg, True
+                    s[i] = min(2.0 * s[i], 0.25)
+                    break
+            if not moved:
+                s[i] /= 2.0
+    return u, f
+
+
+def fd_jacobian(obj: Objective, u: np.ndarray, step: float) -> np.ndarray:
+    """Forward-difference Jacobian of ``obj.residual_u`` with an *absolute* step in ``u``.
+
+    ``step`` is a fraction of each parameter's range (scipy's ``diff_step`` is relative to
+    ``|u|`` and shrinks to nothing near a bound); the step goes backwards where a forward one
+    would leave the box.
+    """
+    u = np.asarray(u, dtype=float)
+    x = [f.to_x(float(v)) for f, v in zip(obj.free, u, strict=True)]
+    r0 = obj.residual(x)  # cached: the solver has just evaluated it
+    jac = np.empty((r0.size, u.size))
+    for i in range(u.size):
+        h = step if u[i] + step <= 1.0 else -step
+        v = u.copy()
+        v[i] += h
+        jac[:, i] = (obj.residual_u(v) - r0) / (v[i] - u[i])
+    return jac
+
+
 def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | FreeParameter],
               params: Params | None = None, *, channels: Sequence[str] | None = None,
               sigma: Mapping[tuple[int, str], float] | None = None, enable: Sequence[str] = (),
               max_nfev: int = 8, diff_step: float = 0.02, ftol: float = 1e-3,
+              search_evals: int = 24, search_step: float = 0.02,
+              search_keys: Sequence[str] | None = None,
               objective: Objective | None = None,
               callback: Callable[[str], None] | None = None) -> CalibrationResult:
     """Fit free parameters to measured runs by bounded least squares on replays.
@@ -617,6 +690,17 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
         Finite-difference step as a fraction of each parameter's range.
     ftol : float
         Relative cost tolerance.
+    search_evals : int
+        Budget of the derivative-free compass search (:func:`pattern_search`) run before the
+        least-squares polish (0: none). The replayed plant is piecewise (1 ms plant steps,
+        valve ticks) and a time parameter (fill time, dead time, fill volume) shifts edges of
+        the signals: the Gauss–Newton model of such a residual is poor once the shift exceeds
+        the edge's width, and the solver stalls (``xtol``) far from the optimum.
+    search_step : float
+        The search's initial step, fraction of each parameter's range (halved down to
+        1/8 of it).
+    search_keys : sequence of str, optional
+        Only these free parameters are searched (default: all).
     objective : Objective, optional
         A prepared objective (its runs, weights and free parameters are used).
     callback : callable, optional
@@ -651,9 +735,18 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
             n_sims=obj.n_sims, wall_s=time.perf_counter() - t_wall, status=Status.NOTHING_FREE,
             message="no free parameter", residual=_ro(r0), jac=_ro(np.zeros((r0.size, 0))))
     u0 = np.array([f.to_u(v) for f, v in zip(fps, x0, strict=True)])
+    u_start = u0
+    if search_evals > 0:
+        dims = [i for i, f in enumerate(fps) if search_keys is None or f.key in search_keys]
+        u_start, _ = pattern_search(obj.residual_u, u0, cost0, step=search_step,
+                                    max_evals=search_evals, dims=dims)
+
+    def jac_u(u: np.ndarray) -> np.ndarray:
+        return fd_jacobian(obj, u, diff_step)
+
     try:
-        sol = optimize.least_squares(obj.residual_u, u0, bounds=(0.0, 1.0), method="trf",
-                                     jac="2-point", diff_step=diff_step, x_scale=1.0,
+        sol = optimize.least_squares(obj.residual_u, u_start, bounds=(0.0, 1.0), method="trf",
+                                     jac=jac_u, x_scale=1.0,
                                      ftol=ftol, xtol=1e-3, gtol=1e-6, max_nfev=max_nfev)
         status = Status.CONVERGED if sol.status > 0 else Status.MAX_EVALUATIONS
         if sol.status < 0:
@@ -662,8 +755,8 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
         jac_u = np.asarray(sol.jac)
         res = np.asarray(sol.fun)
     except (ValueError, np.linalg.LinAlgError) as exc:
-        status, message, u = Status.FAILED, str(exc), u0
-        res = obj.residual_u(u0)
+        status, message, u = Status.FAILED, str(exc), u_start
+        res = obj.residual_u(u_start)
         jac_u = np.zeros((res.size, len(fps)))
     x = np.array([f.to_x(float(v)) for f, v in zip(fps, u, strict=True)])
     if float(np.dot(res, res)) > cost0:  # never return worse than the start

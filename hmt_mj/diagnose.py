@@ -175,8 +175,12 @@ def _fit_model(name: str | None) -> dict[str, Any]:
     try:
         obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
                         enable=enable)
+        # the compass search: the declared parameters in the baseline; in a candidate, the
+        # effect's own parameters (the declared ones start at the baseline's optimum)
+        keys = [f.key for f in free if name is None or f.key.startswith("effects.")]
         cal = calibrate(ctx["runs"], free, base, objective=obj, max_nfev=ctx["max_nfev"],
-                        diff_step=ctx["diff_step"])
+                        diff_step=ctx["diff_step"], search_evals=ctx["search_evals"],
+                        search_keys=keys)
         folds = _folds(obj, ctx["block_s"])
         held = _heldout(obj, cal, folds)
         results = obj.simulate(cal.x)
@@ -420,7 +424,7 @@ def _pool(workers: int) -> ProcessPoolExecutor | None:
 def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = None, *,
              declared: Sequence[str] = DECLARED, candidates: Sequence[str] | None = None,
              channels: Sequence[str] | None = None, workers: int = 2, max_nfev: int = 6,
-             diff_step: float = 0.02, block_s: float = 0.1,
+             diff_step: float = 0.02, search_evals: int = 12, block_s: float = 0.1,
              progress: Callable[[str], None] | None = None) -> Diagnosis:
     """Diagnose which effect of the library explains the residual of the runs, if any.
 
@@ -443,6 +447,10 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
         Solver evaluations per fit (each costs ``k + 1`` replays).
     diff_step : float
         Finite-difference step, fraction of each parameter's range.
+    search_evals : int
+        Budget of each candidate's compass search on its effect parameters before the
+        least-squares polish (:func:`hmt_mj.calibrate.pattern_search`); the baseline gets 3×
+        this on the declared parameters.
     block_s : float
         Length of the alternating cross-validation time blocks, s.
     progress : callable, optional
@@ -483,9 +491,9 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
                 max_nfev=max_nfev, diff_step=diff_step, block_s=block_s)
     # 2. baseline (cheap: only the declared parameters; given 3× the evaluations so that
     # candidates are not credited with the baseline's unfinished convergence)
-    _CTX["max_nfev"] = 3 * max_nfev
+    _CTX.update(max_nfev=3 * max_nfev, search_evals=3 * search_evals)
     base_d = _fit_model(None)
-    _CTX["max_nfev"] = max_nfev
+    _CTX.update(max_nfev=max_nfev, search_evals=search_evals)
     if not base_d.get("ok"):
         raise InputError(f"diagnose: the declared-parameter calibration failed: "
                          f"{base_d.get('message')}")
