@@ -30,7 +30,12 @@ from dataclasses import dataclass
 
 from controllers.stroke import StrokeControl
 from hmt_mj.interface import Command, Observation
-from hmt_mj.kinematics import speed_ratio, sync_stroke, zero_stroke_odd
+from hmt_mj.kinematics import (
+    hsu_pressure_per_output_torque,
+    speed_ratio,
+    sync_stroke,
+    zero_stroke_odd,
+)
 from hmt_mj.metrics import oncoming_kiss_time, torque_balance_delay
 from hmt_mj.params import Params
 
@@ -253,9 +258,13 @@ class LaunchTcu:
     delay
         As in :class:`SubShiftSequencer`.
     leakage_correction
-        Correct the synchronous stroke for the HSU leakage at the measured pressure
-        (PHYSICS.md §5 item 4: the motor runs slow by C_L·ΔP/D_m, so the stroke that puts the
-        clutch shafts in sync is offset by C_L·ΔP/(D_p·ω_pump)).
+        Correct the synchronous stroke for the HSU leakage (PHYSICS.md §5 items 4–5: the motor
+        runs slow by C_L·ΔP/D_m, so the stroke that synchronises the clutch shafts is offset by
+        C_L·ΔP/(D_p·ω_pump); ΔP swaps sign and size at the shift). The stroke is held at the
+        mean of the two ranges' points, ``C_L·(ΔP_off + ΔP_on)/(2·D_p·ω_pump)`` from the
+        ideal one, with ΔP_off measured and ΔP_on predicted from the lever statics for the same
+        output torque (:func:`hmt_mj.kinematics.hsu_pressure_per_output_torque`): the largest
+        speed mismatch, at the kiss or after the handover, is then half the swing.
     speed_kp, speed_ki
         Speed-error trim gains, km/h → stroke via the range line's slope (1 and 1/s).
     load_filter_s
@@ -320,6 +329,7 @@ class LaunchTcu:
         self._s_zero = zero_stroke_odd(params)
         self._g = g
         self._j_veh = params.vehicle.inertia_at_output_kgm2
+        self._kappa = {k: hsu_pressure_per_output_torque(params, k) for k in (1, 2, 3, 4)}
         self.reset()
 
     # -- kinematics helpers ------------------------------------------------------------------
@@ -339,14 +349,19 @@ class LaunchTcu:
         sr0, dsr = self._sr_line[lower]
         return self._kmh(sr0 + dsr * s, w_in)
 
-    def sync_point(self, lower: int, obs: Observation) -> float:
+    def sync_point(self, lower: int, obs: Observation, k_from: int | None = None) -> float:
         """The synchronous stroke of shift lower↔lower+1, leakage-corrected if enabled."""
         s = self._sync[(lower, lower + 1)]
         if self.leakage_correction:
             h = self.p.hsu
             w_pump = self._g.i_ep * obs.w_in_rad_s
+            k_from = k_from or self.seq.range
+            k_to = lower + 1 if k_from == lower else lower
+            dp_off = obs.p_hsu_pa
+            dp_on = dp_off * self._kappa[k_to] / self._kappa[k_from]
             if w_pump > 1.0:
-                s += h.leakage_m3_s_pa * obs.p_hsu_pa / (h.disp_pump_max_m3_rad * w_pump)
+                s += h.leakage_m3_s_pa * 0.5 * (dp_off + dp_on) / (h.disp_pump_max_m3_rad
+                                                                    * w_pump)
         return s
 
     # -- controller protocol -----------------------------------------------------------------
@@ -406,7 +421,7 @@ class LaunchTcu:
             if self.leakage_correction and t_s < seq.t0 + seq.timing.t_kiss_s - self.period_s:
                 # the leakage offset follows the pressure, which settles while the on-coming
                 # clutch fills; from its kissing point on the stroke must not move (tie-up)
-                self._hold = self.sync_point(self._lower, obs)
+                self._hold = self.sync_point(self._lower, obs, self.seq.range)
             ref = self._hold
             self._v_ref = math.nan
             self._holding = True
@@ -461,7 +476,7 @@ class LaunchTcu:
         lower = min(k_from, k_to)
         self._lower = lower
         self._last_dir = 1 if k_to > k_from else -1
-        self._hold = self.sync_point(lower, obs)
+        self._hold = self.sync_point(lower, obs, k_from)
         self._integ = 0.0
         td = self.seq.start(t_s, k_to, self._tq)
         self.events.append({"t_s": t_s, "kind": "shift_command",

@@ -150,3 +150,21 @@ def leakage_motor_slip(p: Params, dp_pa: Any) -> Any:
     PHYSICS.md §1.1, eq. (3) at steady state.
     """
     return p.hsu.leakage_m3_s_pa * np.asarray(dp_pa, dtype=float) / p.hsu.disp_motor_m3_rad
+
+
+def hsu_pressure_per_output_torque(p: Params, rng: int) -> float:
+    """Static HSU pressure per N·m of output torque in range ``rng``, Pa/(N·m).
+
+    By virtual power at a held input speed: the ring must react the output torque through the
+    planetary, ``T_R = T_out·∂ω_out/∂ω_R``, and the motor carries it through its gear,
+    ``D_m·ΔP = i_mR·T_R`` (lossless statics, PHYSICS.md §1.2). The sign flips between odd and
+    even ranges: the HSU's high-pressure side swaps at every sub-shift (§5 item 5).
+    """
+    g = p.gears
+    # output speed per motor speed at a fixed input: d w_out / d w_motor (linear kinematics)
+    base = shaft_speeds(p, 1.0, 0.0, rng)
+    pert = shaft_speeds(p, 1.0, 0.0, rng, motor_slip_rad_s=-1.0)  # motor 1 rad/s faster
+    dwout_dwm = float(pert.hmt_out - base.hmt_out)
+    dwout_dwr = dwout_dwm / g.i_mr
+    t_ring_per_tout = dwout_dwr  # the ring torque that holds T_out (sign: the model's)
+    return g.i_mr * t_ring_per_tout / p.hsu.disp_motor_m3_rad

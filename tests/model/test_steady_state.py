@@ -46,3 +46,15 @@ def test_leakage_speed_loss_matches_analytic(rng):
     assert pt0["speed_ratio"] == pytest.approx(float(speed_ratio(P, pt0["istroke"], rng)),
                                                rel=0.005)
     assert np.sign(pt["p_hsu_pa"]) != 0
+
+
+@pytest.mark.parametrize("rng", [1, 2, 3, 4])
+def test_hsu_pressure_statics(rng):
+    # lever statics (PHYSICS.md §1.2): the HSU pressure per output torque, with its sign swap
+    # at every sub-shift (§5 item 5), against the MuJoCo model's steady state
+    from hmt_mj.kinematics import hsu_pressure_per_output_torque
+
+    lo, hi = operating_span(P, rng)
+    pt = steady_point(P, rng, 0.5 * (lo + hi), tq_load_nm=100.0)
+    assert pt["p_hsu_pa"] == pytest.approx(100.0 * hsu_pressure_per_output_torque(P, rng),
+                                           rel=0.02)

@@ -69,18 +69,29 @@ def test_launch_has_no_interruption(launch):
     # issue 4: the output torque stays above 30 % of the load through each shift
     for label in ("paper", "leakage-corrected"):
         m = launch.metrics[label]
-        print(label, {k: m[k] for k in m if "min_torque" in k})
-    m = launch.metrics["paper"]
-    assert m["1→2 min_torque_ratio"] > 0.3
-    assert m["2→3 min_torque_ratio"] > 0.3
+        assert m["1→2 min_torque_ratio"] > 0.3, label
+        assert m["2→3 min_torque_ratio"] > 0.3, label
+
+
+def test_leakage_correction_raises_the_worst_launch_shift(launch):
+    # issue 4 asks to do better than the paper's TCU where it can: the balanced leakage
+    # correction (docs/modelling.md) halves the worst speed mismatch of the HSU pressure swap,
+    # so the worst shift's torque floor of the launch rises
+    def worst(label):
+        m = launch.metrics[label]
+        return min(m["1→2 min_torque_ratio"], m["2→3 min_torque_ratio"])
+
+    assert worst("leakage-corrected") > worst("paper")
 
 
 def test_downshifts_have_no_interruption():
-    m = metrics("downshift-321", "paper")
-    assert m["n_shifts"] == 2 and m["final_range"] == 1
-    # issue 4: the same 30 % assertion as the launch, for 3->2 and 2->1 while decelerating
-    assert m["3→2 min_torque_ratio"] > 0.3
-    assert m["2→1 min_torque_ratio"] > 0.3
+    o = SCENARIOS["downshift-321"].run(P)
+    for label in ("paper", "leakage-corrected"):
+        m = o.metrics[label]
+        assert m["n_shifts"] == 2 and m["final_range"] == 1
+        # issue 4: the same 30 % assertion as the launch, for 3->2 and 2->1 while decelerating
+        assert m["3→2 min_torque_ratio"] > 0.3, label
+        assert m["2→1 min_torque_ratio"] > 0.3, label
 
 
 def test_launch_cli_json(tmp_path, capsys):
