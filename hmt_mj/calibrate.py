@@ -700,7 +700,7 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
         The search's initial step, fraction of each parameter's range (halved down to
         1/8 of it).
     search_keys : sequence of str, optional
-        Only these free parameters are searched (default: all).
+        Only these free parameters are searched, in this order (default: all).
     objective : Objective, optional
         A prepared objective (its runs, weights and free parameters are used).
     callback : callable, optional
@@ -724,8 +724,11 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
     obj = objective
     fps = obj.free
     x0 = np.array([f.start for f in fps])
+    n0 = obj.n_sims
     r0 = obj.residual(x0)
     cost0 = float(np.dot(r0, r0))
+    if obj.n_sims != n0 or not obj.trace:  # the start point (maybe simulated for σ) once
+        obj.trace.append(cost0)
     if not fps:
         tau = obj.tau(x0)
         return CalibrationResult(
@@ -737,7 +740,9 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
     u0 = np.array([f.to_u(v) for f, v in zip(fps, x0, strict=True)])
     u_start = u0
     if search_evals > 0:
-        dims = [i for i, f in enumerate(fps) if search_keys is None or f.key in search_keys]
+        keys = [f.key for f in fps]
+        dims = (list(range(len(fps))) if search_keys is None else
+                [keys.index(k) for k in search_keys if k in keys])  # in search_keys' order
         u_start, _ = pattern_search(obj.residual_u, u0, cost0, step=search_step,
                                     max_evals=search_evals, dims=dims)
 

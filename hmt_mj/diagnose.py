@@ -175,9 +175,9 @@ def _fit_model(name: str | None) -> dict[str, Any]:
     try:
         obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
                         enable=enable)
-        # the compass search: the declared parameters in the baseline; in a candidate, the
-        # effect's own parameters (the declared ones start at the baseline's optimum)
-        keys = [f.key for f in free if name is None or f.key.startswith("effects.")]
+        # the compass search: every free parameter, a candidate's own ones first (the declared
+        # ones start at the baseline's optimum, which may have compensated for the effect)
+        keys = sorted((f.key for f in free), key=lambda k: not k.startswith("effects."))
         cal = calibrate(ctx["runs"], free, base, objective=obj, max_nfev=ctx["max_nfev"],
                         diff_step=ctx["diff_step"], search_evals=ctx["search_evals"],
                         search_keys=keys)
@@ -222,8 +222,8 @@ class Candidate:
     aic, bic : float
         Information criteria; ``delta_bic`` is BIC minus the baseline's.
     output_gain : float
-        Relative fall of the RMS error of the effect's own output channels against the
-        baseline (mean over runs and channels).
+        Relative fall, against the baseline, of the weighted sum of squares (weights ``1/σ²``
+        as in the fit) over the effect's own output channels and every run.
     outputs : tuple of str
         The effect's declared output channels.
     errors : list of list of dict
@@ -354,7 +354,8 @@ def _ic(cost: float, m: int, m_eff: float, k: int) -> tuple[float, float]:
 
 
 def _candidate(d: Mapping[str, Any], name: str, base: Mapping[str, Any] | None,
-               m_eff: float, outputs: tuple[str, ...]) -> Candidate:
+               m_eff: float, outputs: tuple[str, ...],
+               sigma: Mapping[tuple[int, str], float] | None = None) -> Candidate:
     if not d.get("ok"):
         return Candidate(name=name, parameters=[], cost=math.inf, heldout=math.inf,
                          gain_cv=-math.inf, aic=math.inf, bic=math.inf, delta_bic=math.inf,
@@ -369,15 +370,22 @@ def _candidate(d: Mapping[str, Any], name: str, base: Mapping[str, Any] | None,
     gain = 0.0 if base is None else 1.0 - held / float(sum(base["heldout"]))
     dbic = 0.0 if base is None else bic - _ic(base["cost"], base["m"], m_eff,
                                               len(base["keys"]))[1]
+    sigma = sigma or {}
     og = 0.0
     if base is not None and outputs:
-        ratios = []
-        for run_e, base_e in zip(d["errors"], base["errors"], strict=True):
+        # the fit's own weighting (σ of the nominal residual) restricted to the effect's
+        # channels: a channel the effect lists but barely moves, and that the baseline already
+        # fits, does not dilute the gain on the channel it does explain
+        s_c = s_b = 0.0
+        for k, (run_e, base_e) in enumerate(zip(d["errors"], base["errors"], strict=True)):
             be = {e["channel"]: e["rms"] for e in base_e}
             for e in run_e:
-                if e["channel"] in outputs and be.get(e["channel"], 0) > 0:
-                    ratios.append(e["rms"] / be[e["channel"]])
-        og = 1.0 - float(np.mean(ratios)) if ratios else 0.0
+                c = e["channel"]
+                if c in outputs and c in be:
+                    w = 1.0 / sigma.get((k, c), 1.0) ** 2
+                    s_c += w * e["rms"] ** 2
+                    s_b += w * be[c] ** 2
+        og = 1.0 - s_c / s_b if s_b > 0 else 0.0
     return Candidate(name=name, parameters=params, cost=d["cost"], heldout=held, gain_cv=gain,
                      aic=aic, bic=bic, delta_bic=dbic, output_gain=og, outputs=outputs,
                      errors=d["errors"], n_sims=d["n_sims"], wall_s=d["wall_s"],
@@ -513,7 +521,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
             pool.shutdown()
     baseline = _candidate(base_d, "(declared only)", None, m_eff, ())
     scored = [_candidate(d, c, base_d, m_eff,
-                         tuple(o for o in effect_class(c).outputs if o in chans))
+                         tuple(o for o in effect_class(c).outputs if o in chans), sigma)
               for c, d in zip(cands, raw, strict=True)]
     for c in scored:
         say(f"candidate {c.name}: gain_cv {100 * c.gain_cv:.1f} %, ΔBIC {c.delta_bic:+.1f}, "

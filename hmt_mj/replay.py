@@ -58,6 +58,13 @@ __all__ = [
     "smooth_speed",
 ]
 
+SETTLE_S = 0.15
+"""Pre-roll of a replay, s. The model's computed initial steady state ignores the effects'
+state (a pressure-dependent leakage, a wound-up compliance, the line-sag supply), so it starts
+slightly off the measured steady state and its start-up transient (≈ 0.1 s) would enter the
+residual; during the pre-roll it settles on the run's first set points."""
+
+
 W_IN_CUTOFF_HZ = 10.0
 """Cut-off of the zero-phase low-pass applied to the measured input speed, Hz."""
 
@@ -207,7 +214,8 @@ def resample(result: RunResult, t_s: np.ndarray) -> RunResult:
 
 
 def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
-           apply_rig: bool = True, name: str | None = None) -> RunResult:
+           apply_rig: bool = True, name: str | None = None,
+           settle_s: float = SETTLE_S) -> RunResult:
     """Feed a run's inputs open-loop to the model; return its outputs on the run's time base.
 
     Parameters
@@ -223,6 +231,9 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
         Whether to apply the rig's declared values (:func:`rig_params`).
     name : str, optional
         Scenario name of the result (default ``replay:<run name>``).
+    settle_s : float
+        Pre-roll before the run's first sample with every input held at its first value
+        (default :data:`SETTLE_S`); dropped from the result.
 
     Returns
     -------
@@ -258,19 +269,21 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
     t_run = np.asarray(run.time_s, dtype=float)
     t0 = float(t_run[0])
     duration = float(t_run[-1] - t0)
-    n = round(duration / plant_dt) + 1
-    grid = t0 + np.arange(n) * plant_dt
+    n_pre = max(round(settle_s / plant_dt), 0)
+    n = round(duration / plant_dt) + 1 + n_pre
+    t0_sim = t0 - n_pre * plant_dt
+    grid = t0_sim + np.arange(n) * plant_dt  # np.interp holds the first sample before t0
     w_in = np.interp(grid, t_run, smooth_speed(np.asarray(run["w_in_rad_s"]),
                                                run.sample_rate_hz))
     tq_load = np.interp(grid, t_run, run["tq_load_nm"])
     tcu = ReplayTcu(run, period_s=plant_dt, initial_valves=init.engaged(), u0=0.0)
     # The run's time base may not start at 0: the controller sees run time.
-    shifted = _Shifted(tcu, t0) if t0 != 0.0 else tcu
+    shifted = _Shifted(tcu, t0_sim) if t0_sim != 0.0 else tcu
     r = simulate(hm, shifted, duration_s=(n - 1) * plant_dt, initial=init, w_in_rad_s=w_in,
                  tq_load_nm=tq_load, name=name or f"replay:{run.name}",
                  meta={"replay_of": run.name})
     sig = dict(r.signals)
-    sig["time_s"] = np.asarray(r.time_s) + t0
+    sig["time_s"] = np.asarray(r.time_s) + t0_sim
     return resample(RunResult(sig, r.meta), t_run)
 
 

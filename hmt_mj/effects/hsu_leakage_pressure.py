@@ -69,6 +69,9 @@ class HsuLeakagePressure(Effect):
     name: ClassVar[str] = "hsu_leakage_pressure"
     Params: ClassVar[type] = HsuLeakagePressureParams
     outputs: ClassVar[tuple[str, ...]] = ("w_motor_rad_s", "w_out_rad_s", "istroke", "p_hsu_pa")
+    fit_params: ClassVar[tuple[str, ...]] = ("p_ref_pa",)
+    """Fitted in a diagnosis: ``p_ref`` alone (with the exponent it is an ill-conditioned pair
+    on one run: both set how fast the leakage grows over the ΔP range covered)."""
 
     def attach(self, plant: Any) -> None:
         """Keep the nominal damping 1/C_L0 of the leak joint (restored into the model here)."""

@@ -56,18 +56,13 @@ def _affected_channel(d, effect: str) -> str:
     return max(outs, key=lambda c: before[c].nrms)
 
 
-KNOWN_MISSES: dict[str, str] = {
-    "hsu_leakage_pressure": "open (issue 6): gear_backlash ranked first (held-out gain 36 %) "
-    "and hsu_leakage_pressure 7th although its BIC was the best",
-    "sensor_lag": "open (issue 6): gear_backlash ranks first (tq_out held-out gain 52 %) on "
-    "sensor-lag data: a lagged torque dip and a backlash dead time look alike in tq_out alone",
-}
+KNOWN_MISSES: dict[str, str] = {}
 """Effects whose test did not pass when last measured (docs/diagnosis.md, "Results")."""
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("effect", [
-    pytest.param(e, marks=pytest.mark.xfail(reason=KNOWN_MISSES[e], strict=False))
+    pytest.param(e, marks=pytest.mark.xfail(reason=KNOWN_MISSES[e], strict=True))
     if e in KNOWN_MISSES else e for e in names()])
 def test_undeclared_effect_is_found(effect: str):
     run = _run_for(effect)
@@ -119,8 +114,6 @@ def test_torque_ripple_outside_the_library_is_unexplained(tmp_path: Path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="open (issue 6): line_sag ranks first on the bench runs (held-out "
-                   "gain 32 %) but its own channels improve 17 % < the 20 % rule", strict=False)
 def test_bench_runs_carry_line_sag(bench_dir: Path, tmp_path: Path):
     """The bench's sub-shift runs carry the line-pressure sag: the diagnosis names it."""
     from hmt_mj.measurement import load_run

@@ -112,20 +112,32 @@ def test_free_parameter_bounds():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="open (issue 6): the fit stops at xtol with the cost 6 % lower, not "
-                   "5x; the perturbed parameters are not recovered yet", strict=False)
 def test_calibration_recovers_perturbed_declared_parameters():
-    """A rig with mu +8 % and fill time −6 %: calibration recovers both within its intervals."""
+    """A rig with mu +8 % and fill time −6 %: calibration recovers both within its intervals
+    (issue 6: "calibration of declared parameters with confidence intervals recovers perturbed
+    parameters")."""
+    from hmt_mj.calibrate import Objective
     from hmt_mj.scenarios import run_subshift
 
-    truth = Params().replace({"clutch": {"mu": 0.108, "fill_time_s": 0.2666 * 0.94}})
+    mu, fill = 0.108, 0.2666 * 0.94
+    truth = Params().replace({"clutch": {"mu": mu, "fill_time_s": fill}})
     run = synthetic.to_measured(run_subshift(truth, "cal"), "cal", seed=3, t_start_s=0.3,
                                 t_end_s=1.4)
-    cal = calibrate(run, ["clutch.mu", "clutch.fill_time_s"], Params(), max_nfev=8)
+    keys = ["clutch.mu", "clutch.fill_time_s"]
+    cal = calibrate(run, keys, Params(), max_nfev=8)
     v = cal.values()
-    assert cal.cost < 0.2 * cal.cost0
-    assert v["clutch.mu"] == pytest.approx(0.108, rel=0.03)
-    assert v["clutch.fill_time_s"] == pytest.approx(0.2666 * 0.94, rel=0.03)
+    # the fit reaches the noise floor: its cost is that of the true parameters (same weights;
+    # what is left is sensor noise and the playback's ZOH), far below the start's
+    floor = Objective([run], Params(), [free_parameter(Params(), k) for k in keys])
+    r_true = floor.residual([mu, fill])
+    assert cal.cost <= 1.05 * float(np.dot(r_true, r_true))
+    assert cal.cost < 0.3 * cal.cost0
+    assert v["clutch.mu"] == pytest.approx(mu, rel=0.03)
+    assert v["clutch.fill_time_s"] == pytest.approx(fill, rel=0.03)
     for row in cal.table():
         assert row["ci95_lo"] < row["value"] < row["ci95_hi"]
+        # the true value lies in the 95 % interval (PHYSICS-independent: the interval is the
+        # claim of the calibration)
+    assert cal.ci95[0, 0] < mu < cal.ci95[0, 1]
+    assert cal.ci95[1, 0] < fill < cal.ci95[1, 1]
     assert len(cal.cost_trace) == cal.n_sims
