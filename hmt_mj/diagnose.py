@@ -20,9 +20,14 @@ Procedure (``docs/diagnosis.md`` explains the choices):
    penalty counts the extra parameters against the *effective* number of independent samples.
 6. **Ranking and decision.** Candidates are ranked by ``gain_cv``. The best is accepted only if
    all of :data:`RULE` hold: held-out gain ≥ 5 %, ``ΔBIC = BIC − BIC_baseline ≤ −10``, and a
-   held-out-independent check that the effect acts where it claims: the RMS error of its own
-   ``outputs`` channels (the channels it says it changes most) falls by ≥ 20 % against the
-   baseline. Otherwise nothing is accepted, and the report describes the residual's signature.
+   held-out-independent check that the effect acts where it claims: the weighted sum of
+   squares (the fit's weights ``1/σ²``) over its own ``outputs`` channels (the channels it says
+   it changes most) falls by ≥ 20 % against the baseline. Otherwise nothing is accepted, and
+   the report describes the residual's signature.
+
+Every fit (baseline and candidates) starts with a derivative-free compass search
+(:func:`hmt_mj.calibrate.pattern_search`) before the least-squares polish: time parameters
+shift signal edges, and Gauss–Newton alone stalls far from their optimum.
 """
 
 from __future__ import annotations
