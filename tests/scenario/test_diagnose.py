@@ -56,20 +56,18 @@ def _affected_channel(d, effect: str) -> str:
     return max(outs, key=lambda c: before[c].nrms)
 
 
-KNOWN_MISSES: dict[str, str] = {}
-"""Effects whose test did not pass when last measured (docs/diagnosis.md, "Results")."""
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("effect", [
-    pytest.param(e, marks=pytest.mark.xfail(reason=KNOWN_MISSES[e], strict=True))
-    if e in KNOWN_MISSES else e for e in names()])
+@pytest.mark.parametrize("effect", names())
 def test_undeclared_effect_is_found(effect: str):
+    """One effect on, noise and declared-parameter deviations: the whole library is offered."""
     run = _run_for(effect)
     d = diagnose(run, **FAST)
     ranking = [c.name for c in d.ranking]
+    assert len(ranking) == len(names())  # issue 6: never the only candidate offered
+    # issue 6: the right effect ranks first and is accepted (cross-validated gain, ΔBIC)
     assert ranking[0] == effect, f"ranking {ranking}: {d.summary}"
     assert d.accepted == effect, d.summary
+    # issue 6: the error of the channel it affects (PHYSICS.md §5 signature) falls by ≥ 50 %
     ch = _affected_channel(d, effect)
     before = {e.channel: e.rms for e in d.before[0]}[ch]
     after = {e.channel: e.rms for e in d.after[0]}[ch]
@@ -80,7 +78,7 @@ def test_undeclared_effect_is_found(effect: str):
 def test_no_effect_nothing_accepted(tmp_path: Path):
     run = synthetic.subshift_run(None)
     d = diagnose(run, **FAST)
-    assert d.accepted is None, d.summary
+    assert d.accepted is None, d.summary  # issue 6: a run with no effect: nothing accepted
     assert "no candidate" in d.summary.lower()
     paths = write_report(d, tmp_path, record=False)
     text = paths["report"].read_text()
@@ -100,9 +98,10 @@ def test_torque_ripple_outside_the_library_is_unexplained(tmp_path: Path):
 
     run = synthetic.subshift_run(None, extra=ripple, name="ripple")
     d = diagnose(run, **FAST)
+    # issue 6: a disturbance outside the library: nothing accepted, the report says unexplained
     assert d.accepted is None, d.summary
     assert "unexplained" in d.summary
-    sig = d.residual_after[0]["tq_out_nm"]
+    sig = d.residual_after[0]["tq_out_nm"]  # the residual's signature names the ripple
     assert sig.peaks and abs(sig.peaks[0]["f_hz"] - 23.0) < 3.0
     paths = write_report(d, tmp_path, record=False)
     assert "unexplained" in paths["report"].read_text()
@@ -120,6 +119,7 @@ def test_bench_runs_carry_line_sag(bench_dir: Path, tmp_path: Path):
 
     runs = [load_run(bench_dir / f"subshift-12-{n}.json") for n in ("100nm", "nodelay")]
     d = diagnose(runs, **FAST)
+    # issue 6 / shared/bench/INDEX.md: the bench runs carry the line-pressure sag
     assert d.accepted == "line_sag", d.summary
     paths = write_report(d, tmp_path)
     assert paths["report"].exists() and paths["params"].exists()
@@ -127,6 +127,7 @@ def test_bench_runs_carry_line_sag(bench_dir: Path, tmp_path: Path):
     assert p.effects["line_sag"]["enabled"] is True
     assert any(k.startswith("recording_") for k in paths)
     before = {r["channel"]: r for r in d.channel_table() if r["run"] == runs[0].name}
+    # PHYSICS.md §5 item 1: the sag is a p_line residual; the accepted model reduces it
     assert before["p_line_pa"]["rms_after"] < 0.7 * before["p_line_pa"]["rms_before"]
 
 
