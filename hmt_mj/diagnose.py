@@ -461,9 +461,9 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     diff_step : float
         Finite-difference step, fraction of each parameter's range.
     search_evals : int
-        Budget of each candidate's compass search on its effect parameters before the
-        least-squares polish (:func:`hmt_mj.calibrate.pattern_search`); the baseline gets 3×
-        this on the declared parameters.
+        Budget of each candidate's compass search over its free parameters (its own first,
+        then the declared ones) before the least-squares polish
+        (:func:`hmt_mj.calibrate.pattern_search`); the baseline gets 3× this.
     block_s : float
         Length of the alternating cross-validation time blocks, s.
     progress : callable, optional
