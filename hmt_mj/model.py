@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import importlib.resources
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -62,9 +63,21 @@ effectively massless (the leak flow follows ΔP instantly) but well conditioned.
 
 
 def mjcf_path(name: str = "hmt.xml") -> str:
-    """Path of a packaged MJCF file (found through the package, not the working directory)."""
-    res = importlib.resources.files("hmt_mj.mjcf") / name
-    if not res.is_file():
+    """Path of a packaged MJCF file (found through the package, not the working directory).
+
+    An installed hmt-mj has the files in its package ``hmt_mj.mjcf``. When ``hmt_mj`` is
+    imported from a source checkout instead (a worker process whose path starts with the
+    checkout), the package maps to the checkout's top-level ``mjcf/`` folder, next to it.
+    """
+    try:
+        res = importlib.resources.files("hmt_mj.mjcf") / name
+        found = res.is_file()
+    except ModuleNotFoundError:
+        res, found = None, False
+    if not found:
+        src = Path(__file__).resolve().parents[1] / "mjcf" / name
+        if src.is_file():
+            return str(src)
         raise InputError(f"mjcf: no packaged model file {name!r}")
     return str(res)
 

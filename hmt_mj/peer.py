@@ -33,7 +33,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from importlib.resources import as_file, files
 from os import PathLike
 from typing import Any
 
@@ -329,9 +328,9 @@ def raise_on_warning(data: mujoco.MjData, where: str) -> None:
 # ---------------------------------------------------------------------------------- model
 def build_model(dt: float) -> mujoco.MjModel:
     """Compile the CoupledClutches rig with its three clutches at timestep ``dt`` [s]."""
-    res = files("hmt_mj.mjcf") / "coupled_clutches.xml"
-    with as_file(res) as path:
-        spec = mujoco.MjSpec.from_file(str(path))
+    from hmt_mj.model import mjcf_path
+
+    spec = mujoco.MjSpec.from_file(mjcf_path("coupled_clutches.xml"))
     spec.option.timestep = dt
     for k, name in enumerate(CLUTCH_NAMES):
         add_clutch(spec, name, JOINT_NAMES[k], JOINT_NAMES[k + 1], ratio=1.0, timestep=dt)
