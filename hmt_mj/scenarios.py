@@ -353,15 +353,18 @@ def shift_summary(r: RunResult) -> dict[str, Any]:
 
 
 def run_subshift(p: Params, name: str = "subshift", load_nm: float = 100.0,
-                 delay: str | float = "balance") -> RunResult:
+                 delay: str | float = "balance", tcu_params: Params | None = None) -> RunResult:
     """One 1→2 sub-shift test: stroke held at the 1–2 sync point, command at 0.5 s, 2.5 s.
 
     ``delay`` is ``"balance"`` (torque balance), ``"none"`` or a fixed off-going delay in s.
+    ``tcu_params`` is what the TCU was calibrated on (default: the rig ``p`` itself); a TCU
+    calibrated on a nominal rig shifts a rig that deviates from it.
     """
+    pt = p if tcu_params is None else tcu_params
     hm = build_model(p)
-    s_sync = sync_stroke(p, 1, 2)
-    ctl = stroke_control(p, s_sync)
-    tcu = SubShiftTest(p, ctl, s_sync, 1, 2, SHIFT_T0_S, delay=delay)
+    s_sync = sync_stroke(pt, 1, 2)
+    ctl = stroke_control(pt, s_sync)
+    tcu = SubShiftTest(pt, ctl, s_sync, 1, 2, SHIFT_T0_S, delay=delay)
     return simulate(hm, tcu, duration_s=2.5, initial=InitialState(range=1, direction=1,
                     istroke=s_sync), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=load_nm,
                     name=name)

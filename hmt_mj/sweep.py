@@ -796,21 +796,8 @@ def _subshift(p: Any, p_tcu: Any, load_nm: float, delay: str | float) -> Any:
     """The 1→2 sub-shift test with the TCU calibrated on ``p_tcu`` (``run_subshift`` if same)."""
     from hmt_mj import scenarios
 
-    if p_tcu is p:
-        return scenarios.run_subshift(p, "subshift", load_nm=load_nm, delay=delay)
-    from controllers.shift import SubShiftTest
-    from hmt_mj.kinematics import sync_stroke
-    from hmt_mj.model import build_model
-    from hmt_mj.sim import InitialState, simulate
-    from hmt_mj.units import RPM_TO_RAD_S
-
-    # as run_subshift, with the TCU (sequencer and stroke control) built on p_tcu
-    s_sync = sync_stroke(p_tcu, 1, 2)
-    ctl = scenarios.stroke_control(p_tcu, s_sync)
-    tcu = SubShiftTest(p_tcu, ctl, s_sync, 1, 2, scenarios.SHIFT_T0_S, delay=delay)
-    return simulate(build_model(p), tcu, duration_s=2.5,
-                    initial=InitialState(range=1, direction=1, istroke=s_sync),
-                    w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=load_nm, name="subshift")
+    return scenarios.run_subshift(p, "subshift", load_nm=load_nm, delay=delay,
+                                  tcu_params=None if p_tcu is p else p_tcu)
 
 
 def _target_metrics(task: RunTask) -> dict[str, Any]:
