@@ -21,9 +21,9 @@ TARGET_S = 180.0
 
 def main() -> int:
     """Run the benchmark; exit status 1 if the target is missed."""
-    from hmt_mj.diagnose import diagnose
-    from hmt_mj.effects import names
-    from hmt_mj.measurement import load_run
+    from hmt_mj.diagnosis.diagnose import diagnose
+    from hmt_mj.io.measurement import load_run
+    from hmt_mj.plant.effects import names
 
     shared = Path(os.environ.get("HMT_MJ_SHARED", Path(__file__).resolve().parents[2] /
                                  "shared"))

@@ -9,8 +9,8 @@ import time
 
 import numpy as np
 
-from hmt_mj.hysteresis import MPIModel, default_mpi
-from hmt_mj.identify import identify_mpi, ramp_test_input
+from hmt_mj.analysis.identify import identify_mpi, ramp_test_input
+from hmt_mj.physics.hysteresis import MPIModel, mpi_from_params
 
 TARGET_S = 5.0  # the task's budget for identifying a 150 s, 1 kHz record
 NOISE = 0.002  # PHYSICS.md §2.5: sensor noise of the synthetic bench data
@@ -31,7 +31,7 @@ def _step_us(model: MPIModel, n: int = 100_000) -> tuple[float, float]:
 def main() -> None:
     rng = np.random.default_rng(0)
     t, u = ramp_test_input((1.0, 0.8, 0.6, 0.4), period_s=40.0, duration_s=150.0, dt_s=1e-3)
-    y = default_mpi()(u) + rng.normal(0.0, NOISE, u.size)
+    y = mpi_from_params()(u) + rng.normal(0.0, NOISE, u.size)
     times = []
     for _ in range(3):
         t0 = time.perf_counter()

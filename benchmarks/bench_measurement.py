@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from hmt_mj.measurement import load_run
+from hmt_mj.io.measurement import load_run
 
 path = Path(sys.argv[1]) if len(sys.argv) > 1 else (
     Path(__file__).resolve().parents[1].parent / "shared" / "bench" / "hyst-ramp-40s.csv")

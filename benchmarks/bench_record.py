@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmt_mj.result import RunResult
+from hmt_mj.sim.result import RunResult
 
 TARGET_RATIO = 0.10
 
@@ -63,7 +63,7 @@ def main() -> None:
 
     r = synthetic_result(args.duration_s)
     n_sig = len(r.names) - 1
-    from hmt_mj.record import default_blueprint, record_run
+    from hmt_mj.io.recording import default_blueprint, record_run
 
     t0 = time.perf_counter()
     import rerun  # noqa: F401

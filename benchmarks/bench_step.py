@@ -18,12 +18,12 @@ import time
 
 import mujoco
 import numpy as np
+from hmt_mj.controllers.stroke import StrokeTracking
 
-from controllers.stroke import StrokeTracking
-from hmt_mj.model import build_model
+from hmt_mj.experiments.scenarios import launch_run, stroke_control
 from hmt_mj.params import Params
-from hmt_mj.scenarios import _launch_run, stroke_control
-from hmt_mj.sim import InitialState, simulate
+from hmt_mj.plant.model import build_model
+from hmt_mj.sim.loop import InitialState, simulate
 from hmt_mj.units import RPM_TO_RAD_S
 
 
@@ -69,7 +69,7 @@ def main() -> None:
     bare = float(np.median(bares))
     loop_sps, wall_20 = float(np.median(loops)), float(np.median(walls))
     print(f"paired full-loop/bare ratios: {', '.join(f'{r:.3f}' for r in ratios)}")
-    launch = _launch_run(p, "launch-15kph-bench")
+    launch = launch_run(p, "launch-15kph-bench")
     launch_wall = launch.meta["wall_time_s"]
     n_launch = 20.0 / p.sim.dt_s
     print(f"timestep {p.sim.dt_s:g} s, controller at {1 / p.sim.plant_dt_s:.0f} Hz")

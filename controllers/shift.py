@@ -5,7 +5,7 @@ The paper's sub-shift (PHYSICS.md §1.6), for a shift from range j to range k:
 1. **At the synchronous stroke** the on-coming clutch's valve is commanded (t0). It fills for
    ``td_on + t_fill`` and carries nothing before its kissing point t_S.
 2. **Torque balance.** The off-going valve is commanded ``t_delay`` after t0, the smallest delay
-   for which ``T_off(t) + T_on(t) >= T_load`` at every t (:func:`hmt_mj.metrics.
+   for which ``T_off(t) + T_on(t) >= T_load`` at every t (:func:`hmt_mj.physics.timing.
    torque_balance_delay`): ``t_delay = t_S − td_off − a_dis·ln(T_cap/T_load)``, evaluated for
    the present output torque.
 3. **Stroke hold.** The stroke stays at the synchronous point for
@@ -13,7 +13,7 @@ The paper's sub-shift (PHYSICS.md §1.6), for a shift from range j to range k:
    off-going pack needs after its valve switches until its capacity is gone (below
    ``residual_fraction`` of its line-pressure capacity): while it still has capacity, moving
    the stroke makes the two clutches fight. With the pack's fade-out below the kissing pressure
-   (:mod:`hmt_mj.hydraulics`: capacity k·P²/P_kiss there) this is
+   (:mod:`hmt_mj.plant.hydraulics`: capacity k·P²/P_kiss there) this is
    ``a_dis·ln(P_line/P_res)`` with ``P_res = sqrt(residual_fraction·P_line·P_kiss)``.
 4. Then the stroke reverses along the new range's speed-ratio line.
 
@@ -28,16 +28,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from controllers.stroke import StrokeControl
+from hmt_mj.controllers.stroke import StrokeControl
+
 from hmt_mj.interface import Command, Observation
-from hmt_mj.kinematics import (
+from hmt_mj.params import Params
+from hmt_mj.physics.kinematics import (
     hsu_pressure_per_output_torque,
-    speed_ratio,
+    speed_ratio_line,
+    stroke_for_speed,
     sync_stroke,
     zero_stroke_odd,
 )
-from hmt_mj.metrics import oncoming_kiss_time, torque_balance_delay
-from hmt_mj.params import Params
+from hmt_mj.physics.timing import oncoming_kiss_time, torque_balance_delay
 
 DRIVE, FILL, RELEASE = 0, 1, 2
 STATES = {DRIVE: "drive", FILL: "shift: on-coming filling, off-going held",
@@ -263,7 +265,7 @@ class LaunchTcu:
         C_L·ΔP/(D_p·ω_pump); ΔP swaps sign and size at the shift). The stroke is held at the
         mean of the two ranges' points, ``C_L·(ΔP_off + ΔP_on)/(2·D_p·ω_pump)`` from the
         ideal one, with ΔP_off measured and ΔP_on predicted from the lever statics for the same
-        output torque (:func:`hmt_mj.kinematics.hsu_pressure_per_output_torque`): the largest
+        output torque (:func:`hmt_mj.physics.kinematics.hsu_pressure_per_output_torque`): the largest
         speed mismatch, at the kiss or after the handover, is then half the swing.
     speed_kp, speed_ki
         Speed-error trim gains, km/h → stroke via the range line's slope (1 and 1/s).
@@ -323,9 +325,7 @@ class LaunchTcu:
         g = params.gears
         self._sync = {(k, k + 1): sync_stroke(params, k, k + 1) for k in (1, 2, 3)}
         self._kmh_per_sr = None  # set per call from the input speed
-        self._sr_line = {k: (float(speed_ratio(params, 0.0, k)),
-                             float(speed_ratio(params, 1.0, k) - speed_ratio(params, 0.0, k)))
-                         for k in (1, 2, 3, 4)}
+        self._sr_line = {k: speed_ratio_line(params, k) for k in (1, 2, 3, 4)}
         self._s_zero = zero_stroke_odd(params)
         self._g = g
         self._j_veh = params.vehicle.inertia_at_output_kgm2
@@ -339,9 +339,7 @@ class LaunchTcu:
 
     def stroke_for_speed(self, v_kmh: float, rng: int, w_in: float) -> float:
         """The stroke that gives vehicle speed ``v_kmh`` in range ``rng`` at input ``w_in``."""
-        sr0, dsr = self._sr_line[rng]
-        sr = v_kmh / (w_in * self.p.vehicle.tire_radius_m * 3.6)
-        return (sr - sr0) / dsr
+        return stroke_for_speed(self.p, v_kmh, rng, w_in, self._sr_line[rng])
 
     def sync_speed_kmh(self, lower: int, w_in: float) -> float:
         """Vehicle speed at the lower→lower+1 synchronous point, km/h."""

@@ -42,9 +42,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from hmt_mj.hysteresis import MPIModel
 from hmt_mj.interface import Command, Observation
-from hmt_mj.swash import second_order_zoh
+from hmt_mj.physics.hysteresis import MPIModel
+from hmt_mj.physics.servo import second_order_zoh
 
 
 def servo_model(servo: tuple[float, float] | None, period_s: float) -> tuple[
@@ -114,12 +114,9 @@ class StrokeControl:
         """Restore the initial state (integrator zero, inverse memory at the rest point)."""
         self.integ = 0.0
         if self.mpi is not None:
-            inv = self.mpi.inverse()
-            # The rig rests at istroke0 after a monotone approach from 0: the forward memory is
-            # the plays' state after the command that produced it.
-            u0 = float(inv.apply(np.array([0.0, self.istroke0]))[-1])
-            z0 = self.mpi.memory_after(np.array([0.0, u0]))
-            self._ff = inv.stream(z0)
+            # The rig rests at istroke0 (MPIModel.rest_state, as the plant's plate does).
+            u0, z0 = self.mpi.rest_state(self.istroke0)
+            self._ff = self.mpi.inverse().stream(z0)
             self._ff_rest = u0
         else:
             self._ff = None

@@ -5,7 +5,7 @@ A controller is any object with ``period_s``, ``reset()`` and ``step(t_s, obs) -
 whole multiple of the plant period (itself a whole multiple of the physics timestep). The
 controller reads named observations in SI units and writes named commands; it never touches
 MuJoCo. ``controllers/`` holds the implementations and imports only this module (and the pure
-models of :mod:`hmt_mj.hysteresis`, :mod:`hmt_mj.kinematics` and :mod:`hmt_mj.params`).
+models of :mod:`hmt_mj.physics.hysteresis`, :mod:`hmt_mj.physics.kinematics` and :mod:`hmt_mj.params`).
 
 For speed, :class:`Observation` and :class:`Command` are small mutable objects reused every
 call (allocating a dataclass per call costs more than the controller itself). A controller must
@@ -14,10 +14,26 @@ not keep a reference to ``obs`` and expect it to stay unchanged.
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
-CLUTCH_NAMES: tuple[str, ...] = ("CL1", "CL2", "CL3", "CL4", "FOR", "REV")
-"""Order of the clutch entries in :attr:`Observation.p_clutch_pa` and :attr:`Command.valves`."""
+import numpy as np
+
+from hmt_mj.physics.topology import CLUTCHES
+
+CLUTCH_NAMES: tuple[str, ...] = CLUTCHES
+"""Order of the clutch entries in :attr:`Observation.p_clutch_pa` and :attr:`Command.valves`
+(the drivetrain's clutches, :data:`hmt_mj.physics.topology.CLUTCHES`)."""
+
+VALVE_ON_LEVEL: float = 0.5
+"""A valve command is "on" at or above this level (commands are 0 or 1; a recorded or measured
+command is compared with it wherever a valve edge is looked for)."""
+
+
+def valve_on(cmd: Any) -> Any:
+    """Whether a valve command (a number or an array of them) is on (``>= VALVE_ON_LEVEL``)."""
+    if isinstance(cmd, (int, float)):
+        return cmd >= VALVE_ON_LEVEL
+    return np.asarray(cmd, dtype=float) >= VALVE_ON_LEVEL
 
 
 class Observation:

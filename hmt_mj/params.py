@@ -75,7 +75,7 @@ def sourced(
     return field(default=default, metadata=meta)
 
 
-class _Params:
+class ParamsBase:
     """Validation shared by every parameter dataclass."""
 
     def __post_init__(self) -> None:
@@ -105,7 +105,7 @@ def _check_value(owner: str, f: dataclasses.Field[Any], value: Any) -> None:
 
 
 @dataclass(frozen=True, kw_only=True)
-class SimParams(_Params):
+class SimParams(ParamsBase):
     """Numerical settings of the simulation."""
 
     dt_s: float = sourced(
@@ -129,7 +129,7 @@ class SimParams(_Params):
 
 
 @dataclass(frozen=True, kw_only=True)
-class GearParams(_Params):
+class GearParams(ParamsBase):
     """Teeth counts and fixed ratios of the gear train (PHYSICS.md §1.2, §3.3, §4).
 
     Ratios ``i_range*`` are clutch-shaft speed ÷ sub-shift output speed; ``i_ep`` is pump speed ÷
@@ -174,7 +174,7 @@ class GearParams(_Params):
 
 
 @dataclass(frozen=True, kw_only=True)
-class InertiaParams(_Params):
+class InertiaParams(ParamsBase):
     """Rotational inertias of the shafts, each about its own axis.
 
     All assumed: PHYSICS.md §3.2 says the paper gives none. The vehicle's inertia is in
@@ -203,7 +203,7 @@ class InertiaParams(_Params):
 
 
 @dataclass(frozen=True, kw_only=True)
-class HsuParams(_Params):
+class HsuParams(ParamsBase):
     """Hydrostatic unit: variable pump, fixed motor, one high-pressure line (PHYSICS.md §1.1)."""
 
     disp_pump_max_m3_rad: float = sourced(
@@ -222,7 +222,7 @@ class HsuParams(_Params):
 
 
 @dataclass(frozen=True, kw_only=True)
-class SwashParams(_Params):
+class SwashParams(ParamsBase):
     """Swash-plate servo and its hysteresis (PHYSICS.md §1.4, §2.6).
 
     The modified Prandtl–Ishlinskii model maps the normalised valve command ``u`` to a static
@@ -253,7 +253,7 @@ class SwashParams(_Params):
 
 
 @dataclass(frozen=True, kw_only=True)
-class ClutchParams(_Params):
+class ClutchParams(ParamsBase):
     """Wet multi-plate clutch pack and its on/off valve (PHYSICS.md §1.6, §3.3).
 
     One pack design serves CL1–CL4 and FOR/REV. Torque capacity once the pack is clamped is
@@ -308,7 +308,7 @@ class ClutchParams(_Params):
 
 
 @dataclass(frozen=True, kw_only=True)
-class SupplyParams(_Params):
+class SupplyParams(ParamsBase):
     """Clutch supply: a charge pump on the input shaft, a line volume and a relief valve."""
 
     line_pressure_pa: float = sourced(20.0 * BAR_TO_PA, PAPER + ": line pressure 20 bar", "Pa",
@@ -326,7 +326,7 @@ class SupplyParams(_Params):
 
 
 @dataclass(frozen=True, kw_only=True)
-class DriveParams(_Params):
+class DriveParams(ParamsBase):
     """The bench's traction motor: a speed loop with finite torque on the input shaft."""
 
     speed_gain_nm_s_rad: float = sourced(
@@ -337,7 +337,7 @@ class DriveParams(_Params):
 
 
 @dataclass(frozen=True, kw_only=True)
-class VehicleParams(_Params):
+class VehicleParams(ParamsBase):
     """The tractor the dynamometer emulates (PHYSICS.md §1.1 eq. 5, §3.3)."""
 
     mass_kg: float = sourced(3500.0, ASSUMED, "kg", lo=0.0, lo_open=True)
@@ -360,6 +360,182 @@ class VehicleParams(_Params):
         return w_out_rad_s / self.final_drive_ratio * self.tire_radius_m * 3.6
 
 
+
+# ---------------------------------------------------------------------------------------------
+# Parameters of the physical effects (their physics: hmt_mj/plant/effects/NAME.py)
+# ---------------------------------------------------------------------------------------------
+# Each effect's parameters live here, with the nominal ones, so that one module validates
+# every parameter and a parameter file's [effects.NAME] table is checked on loading; the
+# effect's module (found by the same name) holds its physics and refers to its class here.
+
+@dataclass(frozen=True, kw_only=True)
+class DrivelineComplianceParams(ParamsBase):
+    """Parameters of the compliant HMT output coupling."""
+
+    stiffness_nm_rad: float = sourced(
+        1.0e4, "PHYSICS.md §5 item 8 (assumed)" + ": bench output cardan shaft, torque flange and dyno coupling referred "
+        "to the HMT output; mode sqrt(k/J_veh)/2π = 7.9 Hz", "N·m/rad", lo=0.0, lo_open=True)
+    damping_ratio: float = sourced(
+        0.05, "PHYSICS.md §5 item 8 (assumed)" + ": low end of the damping ratio 0.05-0.2", "1", lo=0.0, hi=2.0)
+
+    def damping_nm_s_rad(self, vehicle_inertia_kgm2: float) -> float:
+        """Damping c = 2ζ·sqrt(k·J_veh), N·m·s/rad."""
+        return 2.0 * self.damping_ratio * math.sqrt(self.stiffness_nm_rad * vehicle_inertia_kgm2)
+
+
+@dataclass(frozen=True, kw_only=True)
+class GearBacklashParams(ParamsBase):
+    """Parameters of the backlash in the HMT output coupling."""
+
+    lash_rad: float = sourced(
+        0.02, "PHYSICS.md §5 item 9 (assumed)" + ": total play of the final meshes and couplings seen from the HMT output "
+        "(1.15°)", "rad", lo=0.0, hi=0.5)
+    contact_stiffness_nm_rad: float = sourced(
+        1.0e5, "PHYSICS.md §5 item 9 (assumed)" + ": mesh and shaft stiffness referred to the HMT output (contact mode "
+        "25 Hz on the vehicle inertia)", "N·m/rad", lo=0.0, lo_open=True)
+    contact_damping_ratio: float = sourced(
+        0.1, "PHYSICS.md §5 item 8 (assumed): damping ratio 0.05-0.2", "1", lo=0.0, hi=2.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class HsuLeakagePressureParams(ParamsBase):
+    """Parameters of the pressure-dependent leakage coefficient."""
+
+    p_ref_pa: float = sourced(
+        200.0 * BAR_TO_PA, "PHYSICS.md §5 item 4 (assumed): pressure at which the leakage "
+        "coefficient has doubled", "Pa", lo=0.0, lo_open=True)
+    exponent: float = sourced(
+        1.0, "PHYSICS.md §5 item 4 (assumed): 1 = linear growth C_L0·(1 + |ΔP|/p_ref)", "1",
+        lo=0.0, lo_open=True, hi=4.0)
+
+    def factor(self, dp_pa: float) -> float:
+        """C_L(ΔP)/C_L0 for a pressure difference ``dp_pa`` (Pa)."""
+        return 1.0 + (abs(dp_pa) / self.p_ref_pa) ** self.exponent
+
+
+@dataclass(frozen=True, kw_only=True)
+class LineSagParams(ParamsBase):
+    """Parameters of the flow-limited clutch supply and the lubrication circuit A."""
+
+    plateau_pressure_pa: float = sourced(
+        5.0 * BAR_TO_PA, "PHYSICS.md §3.3 P_SV (assumed); shared/bench/INDEX.md: ~5 bar "
+        "plateau after the kissing point", "Pa", lo=0.0)
+    supply_flow_m3_s: float = sourced(
+        80.0e-6, "PHYSICS.md §5 item 1 (assumed): flow left for the clutch line after the "
+        "priority consumers; sag p_nom·(q/q_fill)² = 15 bar as on the bench (19.6 -> 15.4 bar)",
+        "m³/s", lo=0.0, lo_open=True)
+    lube_fill_volume_m3: float = sourced(
+        12.0e-6, "PHYSICS.md §5 item 2 (assumed): circuit A volume; plateau V_A/q = 0.15 s "
+        "(bench ~0.15 s, PHYSICS.md 0.1-0.2 s)", "m³", lo=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class OpenClutchDragParams(ParamsBase):
+    """Parameters of the open-pack drag."""
+
+    drag_nm_s_rad: float = sourced(
+        0.086, "PHYSICS.md §5 item 10 (estimate, assumed): 4.5/13.6/27 N·m at 500/1500/3000 "
+        "r/min pack slip", "N·m·s/rad", lo=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorLagParams(ParamsBase):
+    """Dead time and first-order time constant per sensor group."""
+
+    torque_dead_time_s: float = sourced(
+        0.001, "PHYSICS.md §5 item 17 (assumed)" + ": one DAQ sample at 1 kHz", "s", lo=0.0, hi=1.0)
+    torque_time_constant_s: float = sourced(
+        0.005, "PHYSICS.md §5 item 17 (assumed)" + ": torque-sensor amplifier low-pass, about 32 Hz", "s", lo=0.0, hi=1.0)
+    speed_dead_time_s: float = sourced(
+        0.010, "PHYSICS.md §5 item 17 (assumed)" + ": speed calculated over a 10 ms pulse-count window, published one window "
+        "late", "s", lo=0.0, hi=1.0)
+    speed_time_constant_s: float = sourced(0.0, "PHYSICS.md §5 item 17 (assumed)" + ": none by default", "s", lo=0.0, hi=1.0)
+    pressure_dead_time_s: float = sourced(0.0, "PHYSICS.md §5 item 17 (assumed)" + ": none by default", "s", lo=0.0, hi=1.0)
+    pressure_time_constant_s: float = sourced(0.0, "PHYSICS.md §5 item 17 (assumed)" + ": none by default", "s", lo=0.0,
+                                              hi=1.0)
+    stroke_dead_time_s: float = sourced(0.0, "PHYSICS.md §5 item 17 (assumed)" + ": none by default", "s", lo=0.0, hi=1.0)
+    stroke_time_constant_s: float = sourced(0.0, "PHYSICS.md §5 item 17 (assumed)" + ": none by default", "s", lo=0.0, hi=1.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SlipFrictionParams(ParamsBase):
+    """Parameters of the slip-speed dependent friction coefficient."""
+
+    static_ratio: float = sourced(
+        1.3, "PHYSICS.md §5 item 11 (assumed)" + ": μ_s/μ_k of wet paper-based pairs 1.1-1.4", "1", lo=0.0, lo_open=True,
+        hi=3.0)
+    stribeck_speed_rad_s: float = sourced(
+        2.0, "PHYSICS.md §5 item 11 (assumed)" + ": Stribeck speed 0.15 m/s at R_eff 75 mm (0.05-0.5 m/s)", "rad/s",
+        lo=0.0, lo_open=True)
+    slope_per_rad_s: float = sourced(
+        0.0, "PHYSICS.md §5 item 11 (assumed)" + ": relative μ-v slope of the hydrodynamic part, none by default",
+        "1/(rad/s)", lo=-0.1, hi=0.1)
+
+    def mu_ratio(self, v_rad_s: float) -> float:
+        """μ(v)/μ_k at pack slip speed ``v_rad_s`` (rad/s)."""
+        v = abs(v_rad_s)
+        return max(0.0, 1.0 + (self.static_ratio - 1.0) * math.exp(-v / self.stribeck_speed_rad_s)
+                   + self.slope_per_rad_s * v)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SwashRateLimitParams(ParamsBase):
+    """Stroke-rate bounds of the servo."""
+
+    rate_up_1_s: float = sourced(
+        2.0, "PHYSICS.md §5 item 12 (assumed)" + ": servo flow 12 cm³/s with A_pis 4 cm², x_max 15 mm (§1.4)", "1/s",
+        lo=0.0, lo_open=True)
+    rate_down_1_s: float = sourced(
+        2.0, "PHYSICS.md §5 item 12 (assumed)" + ": same as up (symmetric) by default", "1/s", lo=0.0, lo_open=True)
+
+
+EFFECT_PARAMS: Mapping[str, type[ParamsBase]] = MappingProxyType({
+    "driveline_compliance": DrivelineComplianceParams,
+    "gear_backlash": GearBacklashParams,
+    "hsu_leakage_pressure": HsuLeakagePressureParams,
+    "line_sag": LineSagParams,
+    "open_clutch_drag": OpenClutchDragParams,
+    "sensor_lag": SensorLagParams,
+    "slip_friction": SlipFrictionParams,
+    "swash_rate_limit": SwashRateLimitParams,
+})
+"""Effect name -> its parameter class (the name of its module in :mod:`hmt_mj.plant.effects`)."""
+
+
+def validate_effect(name: str, values: Mapping[str, Any], origin: str = "effects") -> dict[str, Any]:
+    """Check one ``[effects.NAME]`` table; returns the validated values (``enabled`` included).
+
+    Raises
+    ------
+    InputError
+        Naming the file, effect and key for an unknown effect or key, a wrong type or an invalid
+        value.
+    """
+    if name not in EFFECT_PARAMS:
+        raise InputError(f"{origin}: unknown effect [effects.{name}]; known: "
+                         f"{', '.join(sorted(EFFECT_PARAMS))}")
+    cls = EFFECT_PARAMS[name]
+    if not isinstance(values, Mapping):
+        raise InputError(f"{origin}: [effects.{name}] must be a table of key = value")
+    vals = dict(values)
+    enabled = vals.pop("enabled", True)
+    if not isinstance(enabled, bool):
+        raise InputError(f"{origin}: effects.{name}.enabled: expected true or false, got "
+                         f"{enabled!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in vals:
+        if key not in fields:
+            raise InputError(f"{origin}: effects.{name}.{key}: unknown key; known keys: "
+                             f"{', '.join(fields)}")
+    try:
+        cls(**vals)
+    except InputError as exc:
+        raise InputError(f"{origin}: effects.{name}.{str(exc).split('.', 1)[-1]}") from None
+    except TypeError as exc:
+        raise InputError(f"{origin}: [effects.{name}]: {exc}") from None
+    return {"enabled": enabled, **vals}
+
+
 @dataclass(frozen=True, kw_only=True)
 class Params:
     """The complete, resolved parameter set of one rig."""
@@ -374,7 +550,7 @@ class Params:
     drive: DriveParams = field(default_factory=DriveParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     effects: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-    """Physical effects switched on (``[effects.NAME]`` tables, see :mod:`hmt_mj.effects`);
+    """Physical effects switched on (``[effects.NAME]`` tables, see :mod:`hmt_mj.plant.effects`);
     empty for the nominal model."""
 
     def replace(self, overrides: dict[str, dict[str, Any]], *, origin: str = "overrides") -> Params:
@@ -393,13 +569,11 @@ class Params:
         new: dict[str, Any] = {}
         for sec_name, values in overrides.items():
             if sec_name == "effects":
-                from hmt_mj.effects import validate
-
                 if not isinstance(values, dict):
                     raise InputError(f"{origin}: [effects] must hold [effects.NAME] tables")
                 eff = {k: dict(v) for k, v in self.effects.items()}
                 for name, vals in values.items():
-                    eff[name] = validate(name, vals, origin)
+                    eff[name] = validate_effect(name, vals, origin)
                 new["effects"] = MappingProxyType(eff)
                 continue
             if sec_name not in sections:
@@ -486,3 +660,116 @@ def load_params(path: str | Path | None = None, base: Params | None = None) -> P
     return base.replace(data, origin=str(path))
 
 
+
+
+# ---------------------------------------------------------------------------------------------
+# Parameter paths: one parameter by a dotted name (calibration, sweeps, diagnosis)
+# ---------------------------------------------------------------------------------------------
+# ``section.field`` names a nominal parameter (``clutch.mu``), ``effects.NAME.field`` an effect's
+# (``effects.line_sag.supply_flow_m3_s``) and ``effects.NAME.enabled`` whether it is on.
+
+_ENABLED_META: Mapping[str, Any] = MappingProxyType(
+    {"source": "switch", "unit": "", "lo": None, "hi": None, "lo_open": False, "integer": False})
+
+
+def path_field(path: str, params: Params | None = None, *,
+               where: str = "params") -> tuple[Any, Mapping[str, Any]]:
+    """The value of parameter ``path`` in ``params`` (default: the default set) and its metadata.
+
+    The metadata is the field's ``source``, ``unit``, ``lo``, ``hi``, ``lo_open``, ``integer``
+    (:func:`sourced`). An effect parameter that the set does not override has its default value.
+
+    Raises
+    ------
+    InputError
+        ``where``, then what is wrong with the path: not a known section, field or effect.
+    """
+    p = params if params is not None else Params()
+    parts = path.split(".")
+    sections = [f.name for f in dataclasses.fields(Params) if f.name != "effects"]
+    if parts[0] == "effects":
+        if len(parts) != 3:
+            raise InputError(f"{where}: {path!r}: an effect parameter path is effects.NAME.key")
+        name, key = parts[1], parts[2]
+        if name not in EFFECT_PARAMS:
+            raise InputError(f"{where}: unknown effect {name!r} in {path!r}; known: "
+                             f"{', '.join(sorted(EFFECT_PARAMS))}")
+        table = p.effects.get(name, {})
+        if key == "enabled":
+            return bool(table.get("enabled", False)), _ENABLED_META
+        fields = {f.name: f for f in dataclasses.fields(EFFECT_PARAMS[name])}
+        if key not in fields:
+            raise InputError(f"{where}: unknown key of effect {name!r}: {key!r}; known: enabled, "
+                             f"{', '.join(fields)}")
+        f = fields[key]
+        return table.get(key, f.default), f.metadata
+    if len(parts) != 2 or parts[0] not in sections:
+        raise InputError(f"{where}: unknown parameter path {path!r}; a path is section.field "
+                         f"with a section among {', '.join(sections)}, or effects.NAME.key")
+    sec = getattr(p, parts[0])
+    fields = {f.name: f for f in dataclasses.fields(sec)}
+    if parts[1] not in fields:
+        raise InputError(f"{where}: unknown key of [{parts[0]}]: {parts[1]!r}; known: "
+                         f"{', '.join(fields)}")
+    return getattr(sec, parts[1]), fields[parts[1]].metadata
+
+
+def get_path(params: Params, path: str, *, where: str = "params") -> Any:
+    """The value of parameter ``path`` (SI) in ``params`` (:func:`path_field`)."""
+    return path_field(path, params, where=where)[0]
+
+
+def coerce_path_value(path: str, value: Any, *, where: str = "params") -> Any:
+    """Type-check ``value`` for parameter ``path`` (by the type of its default); returns it.
+
+    Ranges are checked when the value is applied (:func:`with_paths`); this only refuses what
+    cannot be the parameter at all: a string for a number, a fraction for a whole number, a
+    number for a switch.
+    """
+    default, _meta = path_field(path, None, where=where)
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise InputError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"{where}: expected a number, got {value!r}")
+    if not math.isfinite(value):
+        raise InputError(f"{where}: must be finite, got {value!r}")
+    return _coerce(where, default, value)
+
+
+def with_paths(params: Params, values: Mapping[str, Any], *, enable: tuple[str, ...] = (),
+               origin: str = "params") -> Params:
+    """``params`` with ``values`` (parameter paths → SI values) applied and validated.
+
+    An effect parameter switches its effect on (its table keeps the values already set) unless
+    the same ``values`` set ``effects.NAME.enabled``; the effects named in ``enable`` are
+    switched on too.
+
+    Raises
+    ------
+    InputError
+        Naming ``origin`` and the parameter for an unknown path or an invalid value.
+    """
+    over: dict[str, dict[str, Any]] = {}
+    eff: dict[str, dict[str, Any]] = {}
+    explicit: set[str] = set()
+    for name in enable:
+        path_field(f"effects.{name}.enabled", params, where=origin)
+        eff.setdefault(name, dict(params.effects.get(name, {})))
+    for path, v in values.items():
+        path_field(path, params, where=origin)
+        parts = path.split(".")
+        if parts[0] == "effects":
+            tab = eff.setdefault(parts[1], dict(params.effects.get(parts[1], {})))
+            tab[parts[2]] = v
+            if parts[2] == "enabled":
+                explicit.add(parts[1])
+        else:
+            over.setdefault(parts[0], {})[parts[1]] = v
+    for name, tab in eff.items():
+        if name not in explicit:
+            tab["enabled"] = True
+    if eff:
+        over["effects"] = eff
+    return params.replace(over, origin=origin) if over else params

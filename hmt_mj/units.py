@@ -30,3 +30,39 @@ CM2_TO_M2: float = 1.0e-4
 """Multiply cm² by this to get m²."""
 MM_TO_M: float = 1.0e-3
 """Multiply mm by this to get m."""
+
+DISPLAY_UNITS: tuple[tuple[str, str, str, float, str], ...] = (
+    # (SI name suffix, SI unit, display unit, SI -> display factor, display name suffix)
+    ("_rad_s", "rad/s", "r/min", RAD_S_TO_RPM, "_rpm"),
+    ("_pa", "Pa", "bar", PA_TO_BAR, "_bar"),
+    ("_m_s", "m/s", "km/h", M_S_TO_KMH, "_kmh"),
+    ("_nm", "N·m", "N·m", 1.0, "_nm"),
+)
+"""The one table of how an SI quantity is shown to a test engineer (tables, reports, Rerun)."""
+
+
+def display_unit(name: str) -> tuple[float, str]:
+    """Factor and unit in which the SI signal ``name`` is shown, by its unit suffix.
+
+    ``p_cl1_pa`` → ``(1e-5, "bar")``; a name without a known suffix → ``(1.0, "")``.
+    """
+    for suffix, _si, unit, factor, _new in DISPLAY_UNITS:
+        if name.endswith(suffix):
+            return factor, unit
+    return 1.0, ""
+
+
+def display_of_si_unit(si_unit: str) -> tuple[float, str]:
+    """Factor and display unit for an SI unit (``"Pa"`` → ``(1e-5, "bar")``); others unchanged."""
+    for _suffix, si, unit, factor, _new in DISPLAY_UNITS:
+        if si_unit == si:
+            return factor, unit
+    return 1.0, si_unit
+
+
+def display_name(name: str) -> tuple[str, float]:
+    """The display name of SI signal ``name`` and its factor (``w_out_rad_s`` → ``w_out_rpm``)."""
+    for suffix, _si, _unit, factor, new in DISPLAY_UNITS:
+        if name.endswith(suffix):
+            return name[: -len(suffix)] + new, factor
+    return name, 1.0

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hmt_mj.controllers.stroke import OpenLoopStroke
 
-from controllers.stroke import OpenLoopStroke
-from hmt_mj.model import build_model
+from hmt_mj.experiments.scenarios import SCENARIOS
 from hmt_mj.params import Params
-from hmt_mj.scenarios import SCENARIOS
-from hmt_mj.sim import InitialState, simulate
+from hmt_mj.plant.model import build_model
+from hmt_mj.sim.loop import InitialState, simulate
 
 P = Params()
 

@@ -12,18 +12,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hmt_mj.controllers.stroke import OpenLoopStroke
 from scipy.signal import lfilter
 
-from controllers.stroke import OpenLoopStroke
-from hmt_mj.effects import REGISTRY, names
-from hmt_mj.effects.slip_friction import SlipFrictionParams
 from hmt_mj.errors import InputError
-from hmt_mj.model import CLUTCHES, build_model, clutch_ratio
+from hmt_mj.experiments.scenarios import run_subshift
 from hmt_mj.params import Params, load_params
-from hmt_mj.result import RunResult
-from hmt_mj.scenarios import run_subshift
-from hmt_mj.sim import InitialState, simulate
-from hmt_mj.swash import SwashPlate
+from hmt_mj.physics.topology import CLUTCHES, clutch_ratio
+from hmt_mj.plant.effects import REGISTRY, names
+from hmt_mj.plant.effects.slip_friction import SlipFrictionParams
+from hmt_mj.plant.model import build_model
+from hmt_mj.plant.swash import SwashPlate
+from hmt_mj.sim.loop import InitialState, simulate
+from hmt_mj.sim.result import RunResult
 from hmt_mj.units import BAR_TO_PA, RPM_TO_RAD_S
 
 EXPECTED = ("driveline_compliance", "gear_backlash", "hsu_leakage_pressure", "line_sag",
@@ -78,7 +79,7 @@ def test_every_effect_is_registered_and_documented() -> None:
 
 def test_effects_are_off_by_default() -> None:
     assert dict(Params().effects) == {}
-    assert not list(__import__("hmt_mj.effects", fromlist=["x"]).from_params(Params().effects))
+    assert not list(__import__("hmt_mj.plant.effects", fromlist=["x"]).from_params(Params().effects))
 
 
 def test_parameter_file_switches_effects_on(tmp_path: Path) -> None:
@@ -89,7 +90,7 @@ def test_parameter_file_switches_effects_on(tmp_path: Path) -> None:
     p = load_params(f)
     assert p.effects["line_sag"] == {"enabled": True, "lube_fill_volume_m3": 2.0e-5}
     assert p.effects["sensor_lag"]["enabled"] is True
-    built = [type(e).name for e in __import__("hmt_mj.effects", fromlist=["x"]).from_params(
+    built = [type(e).name for e in __import__("hmt_mj.plant.effects", fromlist=["x"]).from_params(
         p.effects)]
     assert built == ["line_sag", "sensor_lag"]  # slip_friction is listed but disabled
 

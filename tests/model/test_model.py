@@ -8,9 +8,11 @@ import pytest
 
 from hmt_mj.errors import InputError, SimulationError
 from hmt_mj.interface import Command
-from hmt_mj.model import CLUTCHES, SHAFTS, build_model, mjcf_path
 from hmt_mj.params import Params
-from hmt_mj.sim import InitialState, check_warnings, simulate
+from hmt_mj.physics.topology import CLUTCHES, SHAFTS
+from hmt_mj.plant.model import build_model
+from hmt_mj.resources import mjcf_path
+from hmt_mj.sim.loop import InitialState, check_warnings, simulate
 
 P = Params()
 

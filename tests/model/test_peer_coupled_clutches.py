@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from hmt_mj.errors import InputError, SimulationError
-from hmt_mj.peer import (
+from hmt_mj.experiments.peer import (
     JOINT_NAMES,
     REFERENCE_EVENTS,
     build_model,

@@ -10,10 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hmt_mj.kinematics import leakage_motor_slip, shaft_speeds, speed_ratio
+from hmt_mj.experiments.steady import steady_point
 from hmt_mj.params import Params
-from hmt_mj.plots import operating_span
-from hmt_mj.steady import steady_point
+from hmt_mj.physics.kinematics import leakage_motor_slip, operating_span, shaft_speeds, speed_ratio
 
 P = Params()
 
@@ -52,7 +51,7 @@ def test_leakage_speed_loss_matches_analytic(rng):
 def test_hsu_pressure_statics(rng):
     # lever statics (PHYSICS.md §1.2): the HSU pressure per output torque, with its sign swap
     # at every sub-shift (§5 item 5), against the MuJoCo model's steady state
-    from hmt_mj.kinematics import hsu_pressure_per_output_torque
+    from hmt_mj.physics.kinematics import hsu_pressure_per_output_torque
 
     lo, hi = operating_span(P, rng)
     pt = steady_point(P, rng, 0.5 * (lo + hi), tq_load_nm=100.0)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hmt_mj.experiments.scenarios import SCENARIOS
 from hmt_mj.params import Params
-from hmt_mj.scenarios import SCENARIOS
 
 
 def test_halving_the_timestep():

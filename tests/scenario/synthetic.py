@@ -2,7 +2,7 @@
 
 A run is simulated with the closed-loop TCU of a bench experiment, optionally with one effect
 switched on that the nominal model lacks and with a few per-cent deviations of declared
-parameters, and then turned into a :class:`~hmt_mj.measurement.MeasuredRun`: the bench inputs
+parameters, and then turned into a :class:`~hmt_mj.io.measurement.MeasuredRun`: the bench inputs
 (input speed as measured, load set point, the stroke-valve and clutch-valve commands the TCU
 sent) and the sensor outputs, with white sensor noise.
 """
@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from hmt_mj.measurement import InitialState as RunInitial
-from hmt_mj.measurement import MeasuredRun, Rig, RunDescription
+from hmt_mj.io.measurement import InitialState as RunInitial
+from hmt_mj.io.measurement import MeasuredRun, Rig, RunDescription
 from hmt_mj.params import Params
-from hmt_mj.result import RunResult
+from hmt_mj.sim.result import RunResult
 from hmt_mj.units import BAR_TO_PA, RPM_TO_RAD_S
 
 NOISE: dict[str, float] = {
@@ -108,7 +108,7 @@ def subshift_run(effect: str | None = None, values: Mapping[str, Any] | None = N
                  extra: Callable[[dict[str, np.ndarray]], None] | None = None,
                  name: str | None = None) -> MeasuredRun:
     """A synthetic 1→2 sub-shift run (shift command at 0.5 s), cut at ``t_end_s``."""
-    from hmt_mj.scenarios import run_subshift
+    from hmt_mj.experiments.scenarios import run_subshift
 
     p = subshift_truth(effect, values, load_nm=load_nm)
     r = run_subshift(p, name or "synthetic", load_nm=load_nm)
@@ -120,13 +120,13 @@ def stroke_steps_run(effect: str | None = None, values: Mapping[str, Any] | None
                      seed: int = 0, duration_s: float = 1.3, t_start_s: float = 0.3,
                      name: str | None = None) -> MeasuredRun:
     """A synthetic closed-loop stroke-step run (0 → 0.5 at 0.5 s, back at 2 s)."""
-    from hmt_mj.scenarios import _stroke_run
+    from hmt_mj.experiments.scenarios import stroke_run
 
     p = subshift_truth(effect, values)
 
     def ref(t: float) -> float:
         return 0.5 if 0.5 <= t < 2.0 else 0.0
 
-    r = _stroke_run(p, name or "stroke-steps", ref, duration_s, compensated=True)
+    r = stroke_run(p, name or "stroke-steps", ref, duration_s, compensated=True)
     return to_measured(r, name or f"stroke-steps-{effect or 'none'}", seed=seed,
                        t_start_s=t_start_s)

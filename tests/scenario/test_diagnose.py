@@ -21,9 +21,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import synthetic  # noqa: E402
 
-from hmt_mj.diagnose import diagnose, write_params_toml, write_report  # noqa: E402
-from hmt_mj.effects import effect_class, names  # noqa: E402
+from hmt_mj.diagnosis.diagnose import diagnose, write_params_toml, write_report  # noqa: E402
 from hmt_mj.params import Params, load_params  # noqa: E402
+from hmt_mj.plant.effects import effect_class, names  # noqa: E402
 
 DECLARED = ("clutch.mu", "clutch.fill_time_s", "clutch.a_dis_s")
 """Declared parameters fitted in the tests (the deviated ones that matter in a sub-shift)."""
@@ -115,7 +115,7 @@ def test_torque_ripple_outside_the_library_is_unexplained(tmp_path: Path):
 @pytest.mark.slow
 def test_bench_runs_carry_line_sag(bench_dir: Path, tmp_path: Path):
     """The bench's sub-shift runs carry the line-pressure sag: the diagnosis names it."""
-    from hmt_mj.measurement import load_run
+    from hmt_mj.io.measurement import load_run
 
     runs = [load_run(bench_dir / f"subshift-12-{n}.json") for n in ("100nm", "nodelay")]
     d = diagnose(runs, **FAST)
@@ -143,7 +143,7 @@ def test_params_toml_round_trip(tmp_path: Path):
 def test_cli_parsers_register():
     import argparse
 
-    from hmt_mj.diagnose import add_parsers, cmd_diagnose, cmd_replay
+    from hmt_mj.diagnosis.diagnose import add_parsers, cmd_diagnose, cmd_replay
 
     ap = argparse.ArgumentParser()
     add_parsers(ap.add_subparsers(dest="command"))

@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from hmt_mj.cli import main
-from hmt_mj.kinematics import sync_stroke
+from hmt_mj.cli.main import main
 from hmt_mj.params import Params
-from hmt_mj.result import RunResult
+from hmt_mj.physics.kinematics import sync_stroke
+from hmt_mj.sim.result import RunResult
 
 P = Params()
 

@@ -12,13 +12,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import synthetic  # noqa: E402
 
-from hmt_mj.calibrate import calibrate, free_parameter, integrated_time  # noqa: E402
+from hmt_mj.analysis.residual import analyse, ljung_box, shift_time  # noqa: E402
+from hmt_mj.diagnosis.calibrate import calibrate, free_parameter, integrated_time  # noqa: E402
+from hmt_mj.diagnosis.replay import ReplayTcu, compare, replay  # noqa: E402
 from hmt_mj.errors import InputError  # noqa: E402
 from hmt_mj.interface import Observation  # noqa: E402
-from hmt_mj.measurement import load_run  # noqa: E402
+from hmt_mj.io.measurement import load_run  # noqa: E402
 from hmt_mj.params import Params  # noqa: E402
-from hmt_mj.replay import ReplayTcu, compare, replay  # noqa: E402
-from hmt_mj.residual import analyse, ljung_box, shift_time  # noqa: E402
 
 SUBSHIFTS = ("subshift-12-100nm", "subshift-12-300nm", "subshift-12-nodelay")
 
@@ -26,7 +26,7 @@ SUBSHIFTS = ("subshift-12-100nm", "subshift-12-300nm", "subshift-12-nodelay")
 @pytest.fixture(scope="module")
 def nominal_run():
     """A synthetic sub-shift of the nominal rig (no deviations, no effect), with noise."""
-    from hmt_mj.scenarios import run_subshift
+    from hmt_mj.experiments.scenarios import run_subshift
 
     r = run_subshift(Params(), "nominal", load_nm=100.0)
     return synthetic.to_measured(r, "nominal", seed=1, t_start_s=0.3, t_end_s=1.4)
@@ -58,7 +58,7 @@ def test_nominal_replay_reproduces_the_nominal_rig(nominal_run):
 
 
 def test_replay_refuses_a_run_without_set_points(nominal_run):
-    from hmt_mj.measurement import MeasuredRun
+    from hmt_mj.io.measurement import MeasuredRun
 
     ch = {k: v for k, v in nominal_run.channels.items() if k != "tq_load_nm"}
     bad = MeasuredRun(name="bad", description=nominal_run.description, channels=ch)
@@ -116,8 +116,8 @@ def test_calibration_recovers_perturbed_declared_parameters():
     """A rig with mu +8 % and fill time −6 %: calibration recovers both within its intervals
     (issue 6: "calibration of declared parameters with confidence intervals recovers perturbed
     parameters")."""
-    from hmt_mj.calibrate import Objective
-    from hmt_mj.scenarios import run_subshift
+    from hmt_mj.diagnosis.calibrate import Objective
+    from hmt_mj.experiments.scenarios import run_subshift
 
     mu, fill = 0.108, 0.2666 * 0.94
     truth = Params().replace({"clutch": {"mu": mu, "fill_time_s": fill}})

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from hmt_mj.cli import main
+from hmt_mj.cli.main import main
+from hmt_mj.experiments.scenarios import SCENARIOS
 from hmt_mj.params import Params
-from hmt_mj.scenarios import SCENARIOS
 
 P = Params()
 
@@ -103,7 +103,7 @@ def test_identify_cli_on_bench_run(bench_dir, capsys, tmp_path):
 
 
 def test_identify_cli_refuses_bad_records(tmp_path, capsys, bench_dir):
-    from hmt_mj.measurement import load_run, save_run
+    from hmt_mj.io.measurement import load_run, save_run
 
     run = load_run(bench_dir / "hyst-ramp-40s")
     short = run.slice(0.0, 0.05)  # 51 samples: too short to identify

@@ -6,9 +6,9 @@ import json
 
 import pytest
 
-from hmt_mj.cli import main
+from hmt_mj.cli.main import main
+from hmt_mj.experiments.scenarios import SCENARIOS
 from hmt_mj.params import Params
-from hmt_mj.scenarios import SCENARIOS
 
 P = Params()
 

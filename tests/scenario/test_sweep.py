@@ -1,4 +1,4 @@
-"""Issue 7: headless batch sweeps (hmt_mj.sweep), local and on Dask, and the two examples.
+"""Issue 7: headless batch sweeps (hmt_mj.sweep.core), local and on Dask, and the two examples.
 
 Numbers found when this was written (defaults, 1→2 sub-shift, "no interruption" = the output
 torque stays >= 80 % of the load, ``1→2 min_torque_ratio >= 0.8``):
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import pytest
 
-from hmt_mj import sweep
 from hmt_mj.errors import InputError
-from hmt_mj.metrics import torque_balance_delay
+from hmt_mj.physics.timing import torque_balance_delay
+from hmt_mj.sweep import core as sweep
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -153,8 +153,8 @@ def test_relative_distribution_is_plus_minus_spread(tmp_path):
 
 
 def test_subshift_metric_names_match_shift_summary():
+    from hmt_mj.experiments.scenarios import run_subshift, shift_summary
     from hmt_mj.params import Params
-    from hmt_mj.scenarios import run_subshift, shift_summary
 
     keys = set(shift_summary(run_subshift(Params(), load_nm=100.0))) - {"wall_time_s"}
     assert keys | {"balance_delay_s"} == set(sweep.SUBSHIFT_METRICS)
@@ -273,7 +273,8 @@ def test_progress_line_has_eta():
 
 @pytest.mark.slow
 def test_example_delay_vs_load_matches_torque_balance(tmp_path):
-    from controllers.shift import ShiftTiming
+    from hmt_mj.controllers.shift import ShiftTiming
+
     from hmt_mj.params import Params
 
     spec = sweep.load_spec(EXAMPLES / "delay-vs-load.toml")
@@ -329,8 +330,8 @@ def test_a_second_sweep_on_the_same_table_is_refused(tmp_path):
 
 
 def test_nominal_tcu_path_is_run_subshift_when_the_rig_is_nominal():
+    from hmt_mj.experiments.scenarios import run_subshift, shift_summary
     from hmt_mj.params import Params
-    from hmt_mj.scenarios import run_subshift, shift_summary
 
     p = Params()
     a = shift_summary(sweep._subshift(p, Params(), 300.0, "balance"))  # the TCU built apart

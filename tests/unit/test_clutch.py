@@ -1,4 +1,4 @@
-"""Fast tests of the clutch element (hmt_mj.clutch) on a two-inertia rig."""
+"""Fast tests of the clutch element (hmt_mj.plant.clutch) on a two-inertia rig."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from hmt_mj.clutch import (
+from hmt_mj.errors import InputError
+from hmt_mj.plant.clutch import (
     CLUTCH_SOLIMP_FRICTION,
     ClutchBank,
     add_clutch,
     clutch_tendon_name,
 )
-from hmt_mj.errors import InputError
 
 RIG = """
 <mujoco>

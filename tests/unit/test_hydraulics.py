@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from hmt_mj.hydraulics import ClutchHydraulics
 from hmt_mj.params import Params
+from hmt_mj.plant.hydraulics import ClutchHydraulics
 
 P = Params()
 DT = 1e-3

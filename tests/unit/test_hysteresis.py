@@ -11,13 +11,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hmt_mj.errors import InputError
-from hmt_mj.hysteresis import (
+from hmt_mj.physics.hysteresis import (
     MPIModel,
     admissible_memory_error,
     dead_zone,
     dead_zone_bank,
-    default_mpi,
     load,
+    mpi_from_params,
     nccp,
     play,
     play_bank,
@@ -53,7 +53,7 @@ def _loop(amplitude: float = 1.0, n: int = 10_001) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def model() -> MPIModel:
-    return default_mpi()
+    return mpi_from_params()
 
 
 @pytest.fixture(scope="module")

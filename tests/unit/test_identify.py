@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hmt_mj.errors import InputError
-from hmt_mj.hysteresis import default_mpi, nccp, rms
-from hmt_mj.identify import (
+from hmt_mj.analysis.identify import (
     MIN_SAMPLES,
     IdentificationResult,
     identify_mpi,
     ramp_test_input,
 )
+from hmt_mj.errors import InputError
+from hmt_mj.physics.hysteresis import mpi_from_params, nccp, rms
 
 SHARED = Path(os.environ.get("HMT_MJ_SHARED")
               or Path(__file__).resolve().parents[2].parent / "shared")
@@ -39,7 +39,7 @@ PERIOD_S, DURATION_S, DT_S = 40.0, 150.0, 1e-3
 
 def _record(amps: tuple[float, ...], seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t, u = ramp_test_input(amps, period_s=PERIOD_S, duration_s=DURATION_S, dt_s=DT_S)
-    y = default_mpi()(u) + np.random.default_rng(seed).normal(0.0, NOISE, u.size)
+    y = mpi_from_params()(u) + np.random.default_rng(seed).normal(0.0, NOISE, u.size)
     return t, u, y
 
 
@@ -122,7 +122,7 @@ def test_identify_bench_record() -> None:
 def _small() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = np.arange(1000) * 0.01
     u = np.interp(t, [0, 5, 10], [0, 1, 0])
-    return t, u, default_mpi()(u)
+    return t, u, mpi_from_params()(u)
 
 
 def test_rejects_short_record() -> None:

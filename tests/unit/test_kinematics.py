@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hmt_mj.kinematics import (
+from hmt_mj.params import Params
+from hmt_mj.physics.kinematics import (
     shaft_speeds,
     speed_ratio,
     sync_points,
@@ -13,7 +14,6 @@ from hmt_mj.kinematics import (
     zero_stroke_even,
     zero_stroke_odd,
 )
-from hmt_mj.params import Params
 
 P = Params()
 

@@ -1,4 +1,4 @@
-"""Strict reading of measured bench runs (hmt_mj.measurement), in CSV, Parquet and MDF 4."""
+"""Strict reading of measured bench runs (hmt_mj.io.measurement), in CSV, Parquet and MDF 4."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from hmt_mj.errors import InputError
-from hmt_mj.measurement import (
+from hmt_mj.io.measurement import (
     CHANNELS,
     FORMS,
     InitialState,

@@ -1,4 +1,4 @@
-"""Fast tests of the shift-quality metrics (hmt_mj.metrics) on synthetic RunResults."""
+"""Fast tests of the shift-quality metrics (hmt_mj.analysis.metrics) on synthetic RunResults."""
 
 from __future__ import annotations
 
@@ -8,21 +8,20 @@ import math
 import numpy as np
 import pytest
 
-from hmt_mj.errors import InputError
-from hmt_mj.metrics import (
+from hmt_mj.analysis.metrics import (
     RunMetrics,
     ShiftMetrics,
     ShiftWindow,
     events,
     find_shifts,
-    oncoming_kiss_time,
     run_metrics,
     shift_metrics,
-    torque_balance_delay,
 )
-from hmt_mj.result import RunResult
+from hmt_mj.errors import InputError
+from hmt_mj.physics.timing import oncoming_kiss_time, torque_balance_delay
+from hmt_mj.sim.result import RunResult
 
-DT = 1e-3  # 1 kHz, the sampling of hmt_mj.sim results
+DT = 1e-3  # 1 kHz, the sampling of hmt_mj.sim.loop results
 
 
 def grid(t_end: float = 3.0) -> np.ndarray:

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from hmt_mj.cli import main
+from hmt_mj.cli.main import main
 from hmt_mj.errors import InputError
 from hmt_mj.params import Params, load_params
 

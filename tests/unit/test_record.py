@@ -1,4 +1,4 @@
-"""Rerun recordings (hmt_mj.record): round trip through a real .rrd file, read back chunk by chunk.
+"""Rerun recordings (hmt_mj.io.recording): round trip through a real .rrd file, read back chunk by chunk.
 
 These tests write files and read them back with ``rr.chunk.RrdReader``; they run with
 ``RERUN_STRICT=1`` and fail, rather than pass vacuously, when ``RERUN=off`` disables Rerun.
@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hmt_mj import record
 from hmt_mj.errors import InputError
-from hmt_mj.result import RunResult
+from hmt_mj.io import recording as record
+from hmt_mj.sim.result import RunResult
 from hmt_mj.units import PA_TO_BAR, RAD_S_TO_RPM
 
 
@@ -243,7 +243,7 @@ def test_screenshot_without_xvfb(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 
 
 def test_importing_record_does_not_import_rerun() -> None:
-    code = "import sys, hmt_mj.record; print('rerun' in sys.modules)"
+    code = "import sys, hmt_mj.io.recording; print('rerun' in sys.modules)"
     cp = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                         check=True)
     assert cp.stdout.strip() == "False"

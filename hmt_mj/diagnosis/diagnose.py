@@ -1,0 +1,878 @@
+"""Diagnosis: which effect of the library explains a replay's residual, if any.
+
+Procedure (``docs/diagnosis.md`` explains the choices):
+
+1. **Before.** Replay every run with the nominal parameters; per-channel errors and residual
+   analysis (:mod:`hmt_mj.analysis.residual`). The residual weights ``σ`` (run, channel) are the nominal
+   RMS residuals, fixed for every model below, so that all costs are comparable.
+2. **Baseline.** Calibrate the declared parameters (default :data:`DECLARED`) alone.
+3. **Candidates.** For every effect of the library (:func:`hmt_mj.plant.effects.names`), switch it on
+   and fit its key parameters (:func:`candidate_parameters`) together with the declared ones,
+   starting from the baseline optimum. The candidates run in a process pool (2 workers).
+4. **Cross-validation.** The samples are split in alternating time blocks (``block_s``, 0.1 s)
+   into two folds. For each model and fold, the parameters are re-estimated on the other fold
+   only, by one Gauss–Newton step from the full-data optimum (with the Jacobian already at
+   hand), and the model is *simulated* at them; the held-out fold's weighted sum of squares is
+   the held-out error. ``gain_cv = 1 − H_candidate / H_baseline``.
+5. **Information criteria.** ``AIC = m_eff·ln(S/m) + 2k``, ``BIC = m_eff·ln(S/m) + k·ln m_eff``
+   with ``S`` the weighted cost of the full fit, ``m`` the number of residual samples and
+   ``m_eff = m/τ`` (``τ`` the baseline residual's integrated autocorrelation time): the
+   penalty counts the extra parameters against the *effective* number of independent samples.
+6. **Ranking and decision.** Candidates are ranked by ``gain_cv``. The best is accepted only if
+   all of :data:`RULE` hold: held-out gain ≥ 5 %, ``ΔBIC = BIC − BIC_baseline ≤ −10``, and a
+   held-out-independent check that the effect acts where it claims: the weighted sum of
+   squares (the fit's weights ``1/σ²``) over its own ``outputs`` channels (the channels it says
+   it changes most) falls by ≥ 20 % against the baseline. Otherwise nothing is accepted, and
+   the report describes the residual's signature.
+
+Every fit (baseline and candidates) starts with a derivative-free compass search
+(:func:`hmt_mj.diagnosis.calibrate.pattern_search`) before the least-squares polish: time parameters
+shift signal edges, and Gauss–Newton alone stalls far from their optimum.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hmt_mj.analysis.residual import ChannelResidual, analyse
+from hmt_mj.diagnosis.calibrate import (
+    CalibrationResult,
+    FreeParameter,
+    Objective,
+    calibrate,
+    free_parameter,
+    informative_channels,
+    set_values,
+)
+from hmt_mj.diagnosis.replay import ChannelError, compare, error_rows, replay
+from hmt_mj.errors import InputError, SimulationError
+from hmt_mj.io.measurement import MeasuredRun, load_run
+from hmt_mj.params import Params
+from hmt_mj.units import display_unit
+
+__all__ = [
+    "DECLARED",
+    "RULE",
+    "Candidate",
+    "Diagnosis",
+    "add_parsers",
+    "candidate_parameters",
+    "cmd_diagnose",
+    "cmd_replay",
+    "diagnose",
+    "fit_channels",
+    "write_params_toml",
+    "write_report",
+]
+
+DECLARED: tuple[str, ...] = ("clutch.mu", "clutch.fill_time_s", "clutch.a_dis_s",
+                             "hsu.leakage_m3_s_pa")
+"""Declared parameters calibrated with every model (the baseline's free set)."""
+
+RULE: Mapping[str, float] = {"min_gain_cv": 0.05, "max_delta_bic": -10.0,
+                             "min_output_gain": 0.20}
+"""Acceptance thresholds: held-out gain, BIC difference to the baseline, own-channel gain."""
+
+MAX_EFFECT_PARAMS = 3
+"""At most this many parameters of an effect are fitted."""
+
+
+def candidate_parameters(name: str, params: Params) -> list[FreeParameter]:
+    """The key parameters of effect ``name`` to fit, with their bounds.
+
+    An effect class may name them in ``fit_params`` (a tuple of field names); otherwise the
+    first :data:`MAX_EFFECT_PARAMS` numeric fields of its ``Params`` that carry ``lo`` or ``hi``
+    metadata are used. Bounds: the field's default × [0.25, 4], intersected with its metadata
+    (logarithmic scale for positive defaults); a zero default uses the metadata bounds.
+    """
+    from hmt_mj.plant.effects import effect_class
+
+    cls = effect_class(name)
+    fields = {f.name: f for f in dataclasses.fields(cls.Params)}
+    keys = list(getattr(cls, "fit_params", ()) or ())
+    if not keys:
+        for f in fields.values():
+            meta = f.metadata
+            if f.name == "enabled" or not meta or meta.get("integer"):
+                continue
+            if f.default is dataclasses.MISSING or isinstance(f.default, bool | tuple | str):
+                continue
+            if meta.get("lo") is None and meta.get("hi") is None:
+                continue
+            keys.append(f.name)
+            if len(keys) == MAX_EFFECT_PARAMS:
+                break
+    out = []
+    for k in keys:
+        fp = free_parameter(params, f"effects.{name}.{k}", rel=(0.25, 4.0))
+        if fp.lo > 0 and not fp.log:
+            fp = dataclasses.replace(fp, log=True)
+        out.append(fp)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Worker side
+# --------------------------------------------------------------------------------------------
+
+_CTX: dict[str, Any] = {}
+"""Context shared with forked workers (runs and parameters are not picklable)."""
+
+
+def _folds(obj: Objective, block_s: float) -> np.ndarray:
+    t = obj.layout.t_s
+    starts = np.array([float(r.time_s[0]) for r in obj.runs])[obj.layout.run]
+    return (np.floor((t - starts) / block_s).astype(int) % 2)
+
+
+def _heldout(obj: Objective, cal: CalibrationResult, folds: np.ndarray) -> list[float]:
+    """Held-out cost of each fold at the one-step training-fold parameters."""
+    out = []
+    lo = np.array([f.lo for f in cal.free])
+    hi = np.array([f.hi for f in cal.free])
+    for f in (0, 1):
+        train = folds != f
+        if cal.jac.shape[1]:
+            j, r = cal.jac[train], cal.residual[train]
+            jtj = j.T @ j
+            lam = 1e-6 * float(np.trace(jtj)) / max(jtj.shape[0], 1)
+            step = np.linalg.lstsq(jtj + lam * np.eye(jtj.shape[0]), -j.T @ r, rcond=1e-10)[0]
+            # a trust region of 10 % of each range: an ill-conditioned direction must not
+            # throw the fold estimate across the box (the step is a local estimate)
+            step = np.clip(step, -0.1 * (hi - lo), 0.1 * (hi - lo))
+            x_f = np.clip(np.asarray(cal.x) + step, lo, hi)
+        else:
+            x_f = np.asarray(cal.x)
+        try:
+            res = obj.residual(x_f)
+        except SimulationError:
+            out.append(math.inf)
+            continue
+        out.append(float(np.sum(res[folds == f] ** 2)))
+    return out
+
+
+def _fit_model(name: str | None) -> dict[str, Any]:
+    """Fit one model (``None``: the baseline) and cross-validate it; plain-data result."""
+    ctx = _CTX
+    t0 = time.perf_counter()
+    base: Params = ctx["base"]
+    declared: list[FreeParameter] = list(ctx["declared"])
+    enable: tuple[str, ...] = ()
+    if name is not None:
+        base = set_values(base, ctx["x_base"], enable=(name,))
+        declared = [dataclasses.replace(f, start=ctx["x_base"][f.key]) for f in declared]
+        free = declared + candidate_parameters(name, base)
+        enable = (name,)
+    else:
+        free = declared
+    out: dict[str, Any] = {"name": name, "ok": False}
+    try:
+        obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
+                        enable=enable)
+        # the compass search: every free parameter, a candidate's own ones first (the declared
+        # ones start at the baseline's optimum, which may have compensated for the effect)
+        keys = sorted((f.key for f in free), key=lambda k: not k.startswith("effects."))
+        cal = calibrate(ctx["runs"], free, base, objective=obj, max_nfev=ctx["max_nfev"],
+                        diff_step=ctx["diff_step"], search_evals=ctx["search_evals"],
+                        search_keys=keys)
+        folds = _folds(obj, ctx["block_s"])
+        held = _heldout(obj, cal, folds)
+        results = obj.simulate(cal.x)
+        errors = [[e.to_dict() for e in compare(r, res)]
+                  for r, res in zip(obj.runs, results, strict=True)]
+        out.update(ok=True, keys=list(cal.names), x=cal.x.tolist(), x0=cal.x0.tolist(),
+                   stderr=cal.stderr.tolist(), ci95=cal.ci95.tolist(),
+                   units=[f.unit for f in cal.free], bounds=[[f.lo, f.hi] for f in cal.free],
+                   cost=cal.cost, cost0=cal.cost0, m=cal.n_residuals, tau=cal.tau,
+                   status=cal.status.value, message=cal.message, heldout=held,
+                   errors=errors, n_sims=obj.n_sims, trace=list(cal.cost_trace))
+    except (SimulationError, InputError, ValueError, np.linalg.LinAlgError) as exc:
+        out["message"] = f"{type(exc).__name__}: {exc}"
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class Candidate:
+    """One candidate effect, fitted and scored.
+
+    Attributes
+    ----------
+    name : str
+        Effect name (as the library names it).
+    parameters : list of dict
+        Fitted parameters: key, value, stderr, ci95, unit, start, bounds.
+    cost : float
+        Weighted cost of the full fit.
+    heldout : float
+        Held-out weighted cost (sum over both folds).
+    gain_cv : float
+        ``1 − heldout / heldout_baseline``.
+    aic, bic : float
+        Information criteria; ``delta_bic`` is BIC minus the baseline's.
+    output_gain : float
+        Relative fall, against the baseline, of the weighted sum of squares (weights ``1/σ²``
+        as in the fit) over the effect's own output channels and every run.
+    outputs : tuple of str
+        The effect's declared output channels.
+    errors : list of list of dict
+        Per run, per channel errors of the fitted model.
+    accepted : bool
+        Whether the decision rule accepted it.
+    reasons : list of str
+        Which rule failed (empty if it passed).
+    n_sims, wall_s : int, float
+        Replays and wall time spent.
+    ok : bool
+        False if the fit failed (``message`` says why).
+    """
+
+    name: str
+    parameters: list[dict[str, Any]]
+    cost: float
+    heldout: float
+    gain_cv: float
+    aic: float
+    bic: float
+    delta_bic: float
+    output_gain: float
+    outputs: tuple[str, ...]
+    errors: list[list[dict[str, Any]]] = field(repr=False)
+    accepted: bool = False
+    reasons: list[str] = field(default_factory=list)
+    n_sims: int = 0
+    wall_s: float = 0.0
+    ok: bool = True
+    message: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (per-channel errors included)."""
+        return {"name": self.name, "parameters": self.parameters, "gain_cv": self.gain_cv,
+                "delta_bic": self.delta_bic, "aic": self.aic, "bic": self.bic,
+                "cost": self.cost, "heldout": self.heldout, "output_gain": self.output_gain,
+                "outputs": list(self.outputs), "accepted": self.accepted,
+                "reasons": self.reasons, "ok": self.ok, "message": self.message,
+                "n_sims": self.n_sims, "wall_s": self.wall_s}
+
+
+@dataclass(frozen=True, kw_only=True)
+class Diagnosis:
+    """The outcome of :func:`diagnose`.
+
+    Attributes
+    ----------
+    runs : tuple of str
+        Run names.
+    accepted : str or None
+        The accepted effect, or None.
+    ranking : tuple of Candidate
+        Candidates, best first.
+    baseline : Candidate
+        The declared-only calibration (name ``"(declared only)"``).
+    params_after : Params
+        The calibrated parameters (with the accepted effect switched on).
+    before, after : list of list of ChannelError
+        Per run, the nominal model's and the final model's channel errors.
+    residual_before, residual_after : list of dict
+        Per run, channel -> :class:`~hmt_mj.analysis.residual.ChannelResidual`.
+    results_before, results_after : list of RunResult
+        The replays.
+    summary : str
+        Plain-language verdict.
+    wall_s : float
+        Wall time, s.
+    """
+
+    runs: tuple[str, ...]
+    accepted: str | None
+    ranking: tuple[Candidate, ...]
+    baseline: Candidate
+    params_after: Params
+    before: list[list[ChannelError]]
+    after: list[list[ChannelError]]
+    residual_before: list[dict[str, ChannelResidual]] = field(repr=False)
+    residual_after: list[dict[str, ChannelResidual]] = field(repr=False)
+    results_before: list[Any] = field(repr=False)
+    results_after: list[Any] = field(repr=False)
+    measured: list[MeasuredRun] = field(repr=False)
+    channels: tuple[str, ...] = ()
+    summary: str = ""
+    wall_s: float = 0.0
+    workers: int = 1
+
+    def channel_table(self) -> list[dict[str, Any]]:
+        """Per run and channel: error before and after (RMS, NRMS, NCCP), display units."""
+        rows = []
+        for k, name in enumerate(self.runs):
+            after = {e.channel: e for e in self.after[k]}
+            for b in self.before[k]:
+                a = after[b.channel]
+                f, u = display_unit(b.channel)
+                rows.append({"run": name, "channel": b.channel, "unit": u,
+                             "rms_before": b.rms * f, "rms_after": a.rms * f,
+                             "nrms_before": b.nrms, "nrms_after": a.nrms,
+                             "nccp_before": b.nccp, "nccp_after": a.nccp,
+                             "max_before": b.max * f, "max_after": a.max * f,
+                             "change": a.rms / b.rms - 1.0 if b.rms > 0 else 0.0})
+        return rows
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object of ``hmt-mj diagnose --json``."""
+        whiteness = []
+        for k, name in enumerate(self.runs):
+            for c in self.residual_before[k]:
+                whiteness.append({
+                    "run": name, "channel": c,
+                    "ljung_box_p_before": self.residual_before[k][c].ljung_box.p[0],
+                    "ljung_box_p_after": self.residual_after[k][c].ljung_box.p[0]})
+        return {"accepted": self.accepted, "summary": self.summary, "runs": list(self.runs),
+                "rule": dict(RULE),
+                "baseline": self.baseline.to_dict(),
+                "ranking": [c.to_dict() for c in self.ranking],
+                "channels": self.channel_table(), "whiteness": whiteness,
+                "signature": [{"run": name, "channel": c, "text": r.signature(),
+                               **{k: v for k, v in r.to_dict().items() if k != "channel"}}
+                              for k, name in enumerate(self.runs)
+                              for c, r in self.residual_after[k].items()],
+                "wall_s": self.wall_s, "workers": self.workers}
+
+
+def _ic(cost: float, m: int, m_eff: float, k: int) -> tuple[float, float]:
+    ll = m_eff * math.log(max(cost, 1e-300) / m)
+    return ll + 2.0 * k, ll + k * math.log(m_eff)
+
+
+def _candidate(d: Mapping[str, Any], name: str, base: Mapping[str, Any] | None,
+               m_eff: float, outputs: tuple[str, ...],
+               sigma: Mapping[tuple[int, str], float] | None = None) -> Candidate:
+    if not d.get("ok"):
+        return Candidate(name=name, parameters=[], cost=math.inf, heldout=math.inf,
+                         gain_cv=-math.inf, aic=math.inf, bic=math.inf, delta_bic=math.inf,
+                         output_gain=0.0, outputs=outputs, errors=[], ok=False,
+                         message=d.get("message", ""), wall_s=d.get("wall_s", 0.0))
+    params = [{"key": k, "value": x, "stderr": se, "ci95": ci, "unit": u, "start": x0,
+               "bounds": b}
+              for k, x, se, ci, u, x0, b in zip(d["keys"], d["x"], d["stderr"], d["ci95"],
+                                                d["units"], d["x0"], d["bounds"], strict=True)]
+    aic, bic = _ic(d["cost"], d["m"], m_eff, len(d["keys"]))
+    held = float(sum(d["heldout"]))
+    gain = 0.0 if base is None else 1.0 - held / float(sum(base["heldout"]))
+    dbic = 0.0 if base is None else bic - _ic(base["cost"], base["m"], m_eff,
+                                              len(base["keys"]))[1]
+    sigma = sigma or {}
+    og = 0.0
+    if base is not None and outputs:
+        # the fit's own weighting (σ of the nominal residual) restricted to the effect's
+        # channels: a channel the effect lists but barely moves, and that the baseline already
+        # fits, does not dilute the gain on the channel it does explain
+        s_c = s_b = 0.0
+        for k, (run_e, base_e) in enumerate(zip(d["errors"], base["errors"], strict=True)):
+            be = {e["channel"]: e["rms"] for e in base_e}
+            for e in run_e:
+                c = e["channel"]
+                if c in outputs and c in be:
+                    w = 1.0 / sigma.get((k, c), 1.0) ** 2
+                    s_c += w * e["rms"] ** 2
+                    s_b += w * be[c] ** 2
+        og = 1.0 - s_c / s_b if s_b > 0 else 0.0
+    return Candidate(name=name, parameters=params, cost=d["cost"], heldout=held, gain_cv=gain,
+                     aic=aic, bic=bic, delta_bic=dbic, output_gain=og, outputs=outputs,
+                     errors=d["errors"], n_sims=d["n_sims"], wall_s=d["wall_s"],
+                     message=d.get("message", ""))
+
+
+def _rule(c: Candidate) -> list[str]:
+    why = []
+    if not c.ok:
+        return [f"fit failed: {c.message}"]
+    if c.gain_cv < RULE["min_gain_cv"]:
+        why.append(f"held-out gain {100 * c.gain_cv:.1f} % < {100 * RULE['min_gain_cv']:.0f} %")
+    if c.delta_bic > RULE["max_delta_bic"]:
+        why.append(f"ΔBIC {c.delta_bic:+.1f} > {RULE['max_delta_bic']:+.0f}")
+    if c.output_gain < RULE["min_output_gain"]:
+        why.append(f"its own channels ({', '.join(c.outputs) or 'none declared'}) improve by "
+                   f"{100 * c.output_gain:.1f} % < {100 * RULE['min_output_gain']:.0f} %")
+    return why
+
+
+def fit_channels(runs: Sequence[MeasuredRun],
+                 before: Sequence[Sequence[ChannelError]]) -> list[str]:
+    """Channels to fit and score (SI names).
+
+    A channel is chosen if every run carries it and, in some run, it is either informative
+    (its span exceeds 4× the span floor, :func:`hmt_mj.diagnosis.calibrate.informative_channels`) or
+    misfit by the nominal model (RMS residual above 2× the span floor).
+    """
+    from hmt_mj.diagnosis.replay import OUTPUT_CHANNELS, span_floor
+
+    chosen = set()
+    for r, errs in zip(runs, before, strict=True):
+        chosen |= set(informative_channels(r))
+        chosen |= {e.channel for e in errs if e.rms > 2.0 * span_floor(e.channel)}
+    return [c for c in OUTPUT_CHANNELS if c in chosen and all(r.has(c) for r in runs)]
+
+
+def _pool(workers: int) -> ProcessPoolExecutor | None:
+    if workers <= 1 or "fork" not in mp.get_all_start_methods():
+        return None
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork"))
+
+
+def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = None, *,
+             declared: Sequence[str] = DECLARED, candidates: Sequence[str] | None = None,
+             channels: Sequence[str] | None = None, workers: int = 2, max_nfev: int = 6,
+             diff_step: float = 0.02, search_evals: int = 12, block_s: float = 0.1,
+             progress: Callable[[str], None] | None = None) -> Diagnosis:
+    """Diagnose which effect of the library explains the residual of the runs, if any.
+
+    Parameters
+    ----------
+    runs : MeasuredRun or sequence of MeasuredRun
+        The measurements (fitted together).
+    params : Params, optional
+        The nominal model (default: the defaults).
+    declared : sequence of str
+        Declared parameters calibrated with every model.
+    candidates : sequence of str, optional
+        Effect names (default: the whole library, :func:`hmt_mj.plant.effects.names`). Effects
+        already enabled in ``params`` are not candidates.
+    channels : sequence of str, optional
+        Output channels to fit and score (default: the informative ones of the first run).
+    workers : int
+        Processes for the candidate loop (1: in-process).
+    max_nfev : int
+        Solver evaluations per fit (each costs ``k + 1`` replays).
+    diff_step : float
+        Finite-difference step, fraction of each parameter's range.
+    search_evals : int
+        Budget of each candidate's compass search over its free parameters (its own first,
+        then the declared ones) before the least-squares polish
+        (:func:`hmt_mj.diagnosis.calibrate.pattern_search`); the baseline gets 3× this.
+    block_s : float
+        Length of the alternating cross-validation time blocks, s.
+    progress : callable, optional
+        Receives progress lines.
+
+    Returns
+    -------
+    Diagnosis
+    """
+    from hmt_mj.plant.effects import effect_class, names
+
+    t_wall = time.perf_counter()
+    say = progress or (lambda s: None)
+    runs_l = [runs] if isinstance(runs, MeasuredRun) else list(runs)
+    if not runs_l:
+        raise InputError("diagnose: runs: need at least one measured run")
+    p0 = params if params is not None else Params()
+    cands = [c for c in (candidates if candidates is not None else names())
+             if not p0.effects.get(c, {}).get("enabled", False)]
+    for c in cands:
+        effect_class(c, origin="diagnose: candidates")
+    # 1. before
+    before_res = [replay(r, p0) for r in runs_l]
+    before = [compare(r, res) for r, res in zip(runs_l, before_res, strict=True)]
+    if channels is None:
+        chans = fit_channels(runs_l, before)
+    else:
+        chans = [c for c in channels if all(r.has(c) for r in runs_l)]
+    if not chans:
+        raise InputError("diagnose: no output channel common to every run to fit")
+    resid_before = [analyse(r, res, chans) for r, res in zip(runs_l, before_res, strict=True)]
+    declared_fp = [free_parameter(p0, k) for k in declared]
+    probe = Objective(runs_l, p0, declared_fp, channels=chans)
+    sigma = probe.sigma
+    say(f"nominal replay done ({len(runs_l)} run(s), channels {', '.join(chans)})")
+    _CTX.clear()
+    _CTX.update(runs=runs_l, base=p0, declared=declared_fp, channels=chans, sigma=sigma,
+                max_nfev=max_nfev, diff_step=diff_step, block_s=block_s)
+    # 2. baseline (cheap: only the declared parameters; given 3× the evaluations so that
+    # candidates are not credited with the baseline's unfinished convergence)
+    _CTX.update(max_nfev=3 * max_nfev, search_evals=3 * search_evals)
+    base_d = _fit_model(None)
+    _CTX.update(max_nfev=max_nfev, search_evals=search_evals)
+    if not base_d.get("ok"):
+        raise InputError(f"diagnose: the declared-parameter calibration failed: "
+                         f"{base_d.get('message')}")
+    _CTX["x_base"] = dict(zip(base_d["keys"], base_d["x"], strict=True))
+    say(f"baseline: cost {base_d['cost0']:.4g} -> {base_d['cost']:.4g} "
+        f"({base_d['n_sims']} replays, {base_d['wall_s']:.1f} s)")
+    m_eff = base_d["m"] / max(base_d["tau"], 1.0)
+    # 3. candidates
+    pool = _pool(min(workers, len(cands)))
+    try:
+        if pool is None:
+            raw = [_fit_model(c) for c in cands]
+        else:
+            raw = list(pool.map(_fit_model, cands))
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    baseline = _candidate(base_d, "(declared only)", None, m_eff, ())
+    scored = [_candidate(d, c, base_d, m_eff,
+                         tuple(o for o in effect_class(c).outputs if o in chans), sigma)
+              for c, d in zip(cands, raw, strict=True)]
+    for c in scored:
+        say(f"candidate {c.name}: gain_cv {100 * c.gain_cv:.1f} %, ΔBIC {c.delta_bic:+.1f}, "
+            f"own channels {100 * c.output_gain:.1f} % ({c.wall_s:.1f} s)")
+    scored.sort(key=lambda c: (-c.gain_cv, c.bic))
+    accepted = None
+    ranked = []
+    for i, c in enumerate(scored):
+        why = _rule(c)
+        ok = i == 0 and not why
+        ranked.append(dataclasses.replace(c, accepted=ok, reasons=why))
+        if ok:
+            accepted = c.name
+    # final model
+    if accepted is not None:
+        best = ranked[0]
+        p_after = set_values(p0, {q["key"]: q["value"] for q in best.parameters},
+                             enable=(accepted,))
+    else:
+        p_after = set_values(p0, _CTX["x_base"])
+    after_res = [replay(r, p_after) for r in runs_l]
+    after = [compare(r, res) for r, res in zip(runs_l, after_res, strict=True)]
+    resid_after = [analyse(r, res, chans) for r, res in zip(runs_l, after_res, strict=True)]
+    summary = _summary(accepted, ranked, resid_after, runs_l)
+    _CTX.clear()
+    return Diagnosis(runs=tuple(r.name for r in runs_l), accepted=accepted,
+                     ranking=tuple(ranked), baseline=baseline, params_after=p_after,
+                     before=before, after=after, residual_before=resid_before,
+                     residual_after=resid_after, results_before=before_res,
+                     results_after=after_res, measured=runs_l, channels=tuple(chans),
+                     summary=summary, wall_s=time.perf_counter() - t_wall,
+                     workers=1 if pool is None else min(workers, len(cands)))
+
+
+def _summary(accepted: str | None, ranked: Sequence[Candidate],
+             resid: Sequence[Mapping[str, ChannelResidual]],
+             runs: Sequence[MeasuredRun]) -> str:
+    if accepted is not None:
+        c = ranked[0]
+        return (f"The residual is explained by the effect '{accepted}': held-out error "
+                f"{100 * c.gain_cv:.1f} % lower than the declared-parameter calibration, "
+                f"ΔBIC {c.delta_bic:+.1f}, its own channels ({', '.join(c.outputs)}) "
+                f"{100 * c.output_gain:.1f} % better.")
+    lines = ["No candidate of the library explains the residual: the residual is "
+             "unexplained."]
+    if ranked:
+        c = ranked[0]
+        lines.append(f"The best candidate, '{c.name}', fails the rule: "
+                     f"{'; '.join(c.reasons) or 'not significant'}.")
+    for k, run in enumerate(runs):
+        worst = sorted(resid[k].values(), key=lambda r: -r.ljung_box.q[0]
+                       if r.ljung_box.q else 0.0)[:3]
+        for r in worst:
+            lines.append(f"Run {run.name}: {r.signature()}.")
+    return " ".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# Outputs: parameter file, report, recording
+# --------------------------------------------------------------------------------------------
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, tuple | list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return '"' + str(v).replace('"', '\\"') + '"'
+
+
+def write_params_toml(params: Params, path: str | os.PathLike[str], *,
+                      base: Params | None = None, header: str = "") -> Path:
+    """Write the values of ``params`` that differ from ``base`` (default: the defaults).
+
+    The file loads with :func:`hmt_mj.params.load_params`; enabled effects are written as
+    ``[effects.NAME]`` tables with every value set.
+    """
+    ref = base if base is not None else Params()
+    lines = [f"# {ln}" for ln in header.splitlines()]
+    for sec in dataclasses.fields(params):
+        if sec.name == "effects":
+            continue
+        cur, old = getattr(params, sec.name), getattr(ref, sec.name)
+        diff = [(f.name, getattr(cur, f.name)) for f in dataclasses.fields(cur)
+                if getattr(cur, f.name) != getattr(old, f.name)]
+        if diff:
+            lines.append(f"\n[{sec.name}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in diff]
+    for name, tab in sorted(params.effects.items()):
+        lines.append(f"\n[effects.{name}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in tab.items()]
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines).lstrip("\n") + "\n", encoding="utf-8")
+    return out
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return str(v)
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _md_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    if not rows:
+        return "(none)\n"
+    cols = list(rows[0])
+    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    out += ["| " + " | ".join(_fmt(r.get(c, "")) for c in cols) + " |" for r in rows]
+    return "\n".join(out) + "\n"
+
+
+def _plots(d: Diagnosis, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pngs = []
+    for k, run in enumerate(d.measured):
+        chans = list(d.channels)
+        fig, axes = plt.subplots(len(chans), 2, figsize=(12, 2.2 * len(chans)), squeeze=False,
+                                 sharex="col")
+        t = run.time_s
+        for i, c in enumerate(chans):
+            f, u = display_unit(c)
+            ax = axes[i, 0]
+            ax.plot(t, run[c] * f, color="k", lw=0.8, label="measured")
+            ax.plot(t, d.results_before[k][c] * f, color="tab:red", lw=0.8, label="model before")
+            ax.plot(t, d.results_after[k][c] * f, color="tab:blue", lw=0.8, label="model after")
+            ax.set_ylabel(f"{c}\n[{u}]" if u else c, fontsize=8)
+            ax = axes[i, 1]
+            ax.plot(t, (run[c] - d.results_before[k][c]) * f, color="tab:red", lw=0.7,
+                    label="residual before")
+            ax.plot(t, (run[c] - d.results_after[k][c]) * f, color="tab:blue", lw=0.7,
+                    label="residual after")
+            ax.axhline(0, color="grey", lw=0.5)
+        axes[0, 0].legend(fontsize=7, loc="best")
+        axes[0, 1].legend(fontsize=7, loc="best")
+        axes[-1, 0].set_xlabel("time [s]")
+        axes[-1, 1].set_xlabel("time [s]")
+        fig.suptitle(f"{run.name}: measured and model, before and after")
+        fig.tight_layout()
+        p = out / f"{run.name}-channels.png"
+        fig.savefig(p, dpi=90)
+        plt.close(fig)
+        pngs.append(p)
+    # ranking bar chart
+    fig, ax = plt.subplots(figsize=(7, 0.4 * max(len(d.ranking), 2) + 1))
+    names = [c.name for c in d.ranking][::-1]
+    gains = [100 * c.gain_cv if math.isfinite(c.gain_cv) else 0.0 for c in d.ranking][::-1]
+    colors = ["tab:green" if c.accepted else "tab:gray" for c in d.ranking][::-1]
+    ax.barh(names, gains, color=colors)
+    ax.axvline(100 * RULE["min_gain_cv"], color="k", ls="--", lw=0.8, label="acceptance")
+    ax.set_xlabel("held-out error gain vs declared-only calibration [%]")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    p = out / "ranking.png"
+    fig.savefig(p, dpi=90)
+    plt.close(fig)
+    pngs.append(p)
+    return pngs
+
+
+def write_report(d: Diagnosis, out_dir: str | os.PathLike[str], *,
+                 record: bool = True) -> dict[str, Path]:
+    """Write the report (Markdown + PNGs), the calibrated parameter file and the recording.
+
+    Returns
+    -------
+    dict
+        ``report``, ``params``, ``recording`` (when written) and the plots.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+    hdr = (f"hmt-mj diagnose of {', '.join(d.runs)}\naccepted effect: {d.accepted}\n"
+           "declared parameters calibrated; the accepted effect (if any) switched on")
+    paths["params"] = write_params_toml(d.params_after, out / "calibrated.toml", header=hdr)
+    pngs = _plots(d, out)
+    for p in pngs:
+        paths[p.stem] = p
+    if record:
+        from hmt_mj.io.recording import record_run
+
+        for k, run in enumerate(d.measured):
+            rp = out / (f"{run.name}-overlay.rrd")
+            got = record_run(d.results_after[k], rp, label="model_after",
+                             overlays=[("measured", run), ("model_before", d.results_before[k])])
+            if got is not None:
+                paths[f"recording_{run.name}"] = got
+    md = [f"# Diagnosis of {', '.join(d.runs)}\n",
+          f"**Verdict.** {d.summary}\n",
+          f"Accepted effect: **{d.accepted or 'none'}**. Rule: held-out gain ≥ "
+          f"{100 * RULE['min_gain_cv']:.0f} %, ΔBIC ≤ {RULE['max_delta_bic']:.0f}, own-channel "
+          f"gain ≥ {100 * RULE['min_output_gain']:.0f} % (docs/diagnosis.md). Wall time "
+          f"{d.wall_s:.0f} s with {d.workers} worker(s).\n",
+          "## Error of every channel, before (nominal) and after\n",
+          "NRMS = RMS / span (0.5–99.5 % range of the measured channel, floored); "
+          "NCCP is 1 for a perfect match.\n",
+          _md_table(d.channel_table()),
+          "\n## Ranked candidates\n",
+          "![ranking](ranking.png)\n",
+          _md_table([{"rank": i + 1, "effect": c.name, "gain_cv_%": 100 * c.gain_cv,
+                      "delta_bic": c.delta_bic, "own_channels_gain_%": 100 * c.output_gain,
+                      "accepted": c.accepted, "why not": "; ".join(c.reasons)}
+                     for i, c in enumerate(d.ranking)]),
+          "\n### Fitted parameters of every candidate (95 % intervals)\n"]
+    for c in (d.baseline, *d.ranking):
+        md.append(f"\n**{c.name}**" + (" (accepted)" if c.accepted else "") + "\n")
+        md.append(_md_table([{"parameter": q["key"], "unit": q["unit"], "start": q["start"],
+                              "value": q["value"], "stderr": q["stderr"],
+                              "ci95_lo": q["ci95"][0], "ci95_hi": q["ci95"][1]}
+                             for q in c.parameters]))
+    md.append("\n## Residual whiteness (Ljung–Box, lag 10, 100 Hz) before and after\n")
+    md.append(_md_table([{"run": name, "channel": c,
+                          "Q_before": d.residual_before[k][c].ljung_box.q[0],
+                          "p_before": d.residual_before[k][c].ljung_box.p[0],
+                          "Q_after": d.residual_after[k][c].ljung_box.q[0],
+                          "p_after": d.residual_after[k][c].ljung_box.p[0]}
+                         for k, name in enumerate(d.runs) for c in d.residual_before[k]]))
+    md.append("\n## Residual signature after calibration\n")
+    for k, name in enumerate(d.runs):
+        for r in d.residual_after[k].values():
+            md.append(f"- {name}: {r.signature()}")
+    md.append("\n## Plots\n")
+    for p in pngs:
+        if p.stem != "ranking":
+            md.append(f"![{p.stem}]({p.name})\n")
+    md.append("\n## Files\n")
+    md.append(f"- calibrated parameters: `{paths['params'].name}` (load with `--params`)")
+    for key, p in paths.items():
+        if key.startswith("recording_"):
+            md.append(f"- Rerun recording (measured, model before, model after): `{p.name}`")
+    rp = out / "report.md"
+    rp.write_text("\n".join(md) + "\n", encoding="utf-8")
+    paths["report"] = rp
+    return paths
+
+
+# --------------------------------------------------------------------------------------------
+# Command line
+# --------------------------------------------------------------------------------------------
+
+
+def _load(paths: Sequence[str]) -> list[MeasuredRun]:
+    import warnings
+
+    from hmt_mj.io.measurement import UnknownColumnWarning
+
+    runs = []
+    for p in paths:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UnknownColumnWarning)
+            runs.append(load_run(p))
+    return runs
+
+
+def _params_arg(args: Any) -> Params:
+    from hmt_mj.params import load_params
+
+    return load_params(getattr(args, "params", None))
+
+
+def cmd_replay(args: Any) -> int:
+    """``hmt-mj replay RUN``: per-channel error of the (nominal) model on a run."""
+    from hmt_mj.cli.main import _dump_json, print_table
+
+    p = _params_arg(args)
+    out: dict[str, Any] = {}
+    for run in _load(args.run):
+        t0 = time.perf_counter()
+        res = replay(run, p)
+        errs = compare(run, res)
+        wall = time.perf_counter() - t0
+        out[run.name] = {"channels": [e.to_dict() for e in errs], "wall_s": wall,
+                         "normalisation": "nrms = rms / (0.5-99.5 % range of measured, "
+                                          "floored)"}
+        if not args.json:
+            print_table(error_rows(errs), title=f"replay of {run.name} ({wall:.2f} s); "
+                        "r = measured - model, nrms = rms / span of measured")
+    if args.json:
+        _dump_json(out if len(out) > 1 else next(iter(out.values())))
+    return 0
+
+
+def cmd_diagnose(args: Any) -> int:
+    """``hmt-mj diagnose RUN [RUN ...]``: rank the library's effects, accept one or none."""
+    import sys
+
+    from hmt_mj.cli.main import _dump_json, print_kv, print_table
+
+    p = _params_arg(args)
+    runs = _load(args.run)
+
+    def progress(s: str) -> None:
+        print(s, file=sys.stderr)
+
+    d = diagnose(runs, p, workers=args.workers, max_nfev=args.max_nfev,
+                 candidates=args.candidates.split(",") if args.candidates else None,
+                 progress=None if args.json else progress)
+    paths: dict[str, Path] = {}
+    if args.out:
+        paths = write_report(d, args.out, record=not args.no_record)
+    if args.json:
+        obj = d.to_dict()
+        obj["files"] = {k: str(v) for k, v in paths.items()}
+        _dump_json(obj)
+        return 0
+    print_kv({"accepted": d.accepted, "wall_s": d.wall_s, "workers": d.workers}, "diagnosis")
+    print_table([{"rank": i + 1, "effect": c.name, "gain_cv": c.gain_cv,
+                  "delta_bic": c.delta_bic, "own_gain": c.output_gain, "accepted": c.accepted,
+                  "params": ", ".join(f"{q['key'].split('.')[-1]}={q['value']:.4g}"
+                                      for q in c.parameters if q["key"].startswith("effects."))}
+                 for i, c in enumerate(d.ranking)], title="candidates")
+    print_table(d.channel_table(), title="channels")
+    print(d.summary)
+    for k, v in paths.items():
+        print(f"{k}: {v}")
+    return 0
+
+
+def add_parsers(subparsers: Any) -> None:
+    """Add the ``replay`` and ``diagnose`` subcommands to ``hmt-mj``'s subparsers."""
+    sp = subparsers.add_parser("replay", help="replay a measured run open-loop and print the "
+                               "per-channel error")
+    sp.add_argument("run", nargs="+", help="measured run(s) (CSV/Parquet/MF4 + JSON)")
+    sp.add_argument("--params", metavar="FILE.toml", help="parameter overrides")
+    sp.add_argument("--json", action="store_true", help="print the result as JSON")
+    sp.set_defaults(func=cmd_replay)
+    sp = subparsers.add_parser("diagnose", help="find which effect of the library explains "
+                               "the residual; write a report")
+    sp.add_argument("run", nargs="+", help="measured run(s)")
+    sp.add_argument("--params", metavar="FILE.toml", help="the nominal model's overrides")
+    sp.add_argument("--out", metavar="DIR", help="write report.md, PNGs, calibrated.toml and "
+                    "the Rerun recording here")
+    sp.add_argument("--json", action="store_true", help="print one JSON object")
+    sp.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    sp.add_argument("--max-nfev", type=int, default=6, help="solver evaluations per fit")
+    sp.add_argument("--candidates", metavar="A,B", help="only these effects")
+    sp.add_argument("--no-record", action="store_true", help="no Rerun recording")
+    sp.set_defaults(func=cmd_diagnose)

@@ -1,0 +1,69 @@
+"""The swash plate of the pump: valve command → MPI hysteresis → servo lag → istroke.
+
+The static, rate-independent part is the modified Prandtl–Ishlinskii model of
+:mod:`hmt_mj.physics.hysteresis` with the weights in :class:`~hmt_mj.params.SwashParams`; the servo
+piston that follows it is a second-order lag (natural frequency ω_n, damping ζ), discretised
+exactly (zero-order hold) at the plant period. Plain floats: it runs once per plant period.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hmt_mj.params import SwashParams
+from hmt_mj.physics.hysteresis import MPIModel, mpi_from_params
+from hmt_mj.physics.servo import second_order_zoh
+
+
+def servo_discrete(sw: SwashParams, dt_s: float) -> tuple[
+        tuple[float, float, float, float], tuple[float, float]]:
+    """The plate's servo lag discretised at ``dt_s`` (see :func:`second_order_zoh`)."""
+    return second_order_zoh(sw.servo_wn_rad_s, sw.servo_zeta, dt_s)
+
+
+class SwashPlate:
+    """Stateful swash-plate plant at a fixed period.
+
+    Parameters
+    ----------
+    sw
+        Swash-plate parameters.
+    dt_s
+        Update period, s.
+    istroke0
+        Initial stroke; the hysteresis memory is set so the plate rests there with command
+        ``u`` such that Γ[u] = istroke0 along the initial loading curve.
+    """
+
+    __slots__ = ("_mpi", "_stream", "_a", "_b", "x", "v", "y", "u")
+
+    def __init__(self, sw: SwashParams, dt_s: float, istroke0: float = 0.0) -> None:
+        self._mpi = mpi_from_params(sw)
+        self._a, self._b = servo_discrete(sw, dt_s)
+        self.reset(istroke0)
+
+    def reset(self, istroke0: float = 0.0) -> None:
+        """Put the plate at rest at ``istroke0`` (:meth:`MPIModel.rest_state`)."""
+        u0, z0 = self._mpi.rest_state(istroke0)
+        self._stream = self._mpi.stream(z0)
+        self.u = u0
+        self.y = float(self._mpi.apply(np.array([u0]), z0)[-1])
+        self.x = self.y
+        self.v = 0.0
+
+    @property
+    def mpi(self) -> MPIModel:
+        """The hysteresis model of this plate."""
+        return self._mpi
+
+    def step(self, u: float) -> float:
+        """Advance one period with valve command ``u`` (clipped to [-1, 1]); returns istroke."""
+        u = -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
+        self.u = u
+        y = self._stream.step(u)
+        self.y = y
+        a, b = self._a, self._b
+        x, v = self.x, self.v
+        self.x = a[0] * x + a[1] * v + b[0] * y
+        self.v = a[2] * x + a[3] * v + b[1] * y
+        return self.x
