@@ -1,7 +1,7 @@
 """Rerun recordings of runs: columnar logging, a default blueprint, overlays, headless screenshots.
 
-This is the only module of hmt-mj that imports :mod:`rerun`, and it does so lazily inside the
-functions (``import rerun`` costs ~0.5 s and ~80 MB), so importing :mod:`hmt_mj.io.recording` is cheap.
+This is the only module of hmt-mj that imports :mod:`rerun` (the viewer *process* is started by
+:mod:`hmt_mj.io.viewer`), and it does so lazily inside the functions (``import rerun`` costs ~0.5 s and ~80 MB), so importing :mod:`hmt_mj.io.recording` is cheap.
 
 Everything is sent as columns (``send_columns`` on the ``sim_time`` duration timeline), never
 step by step, and converted to engineer units at the edge: shaft speeds in r/min, pressures in
@@ -38,11 +38,6 @@ import json
 import math
 import os
 import re
-import shutil
-import socket
-import subprocess
-import sys
-import time
 import uuid
 import warnings
 from collections.abc import Mapping, Sequence
@@ -52,8 +47,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hmt_mj.errors import HmtError, InputError
+from hmt_mj.errors import InputError
 from hmt_mj.interface import valve_on
+from hmt_mj.io.viewer import spawn_loopback_viewer
 from hmt_mj.units import M_S_TO_KMH, PA_TO_BAR, RAD_S_TO_RPM, display_name
 
 if TYPE_CHECKING:
@@ -61,13 +57,10 @@ if TYPE_CHECKING:
 
 __all__ = [
     "TIMELINE",
-    "ViewerError",
     "default_blueprint",
     "entity_paths",
-    "open_viewer",
     "record_measured",
     "record_run",
-    "screenshot",
 ]
 
 TIMELINE = "sim_time"
@@ -76,9 +69,6 @@ TIMELINE = "sim_time"
 MAIN_LABEL = "model"
 """Root entity of the main result of :func:`record_run`."""
 
-
-class ViewerError(HmtError, RuntimeError):
-    """The Rerun viewer could not be started, or a screenshot could not be taken."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -656,7 +646,7 @@ def record_run(result: Any, path: str | os.PathLike[str] | None = None, *,
     else:
         sinks: list[Any] = [rr.FileSink(str(out))] if out is not None else []
         if spawn:
-            sinks.append(rr.GrpcSink(_spawn_loopback_viewer()))
+            sinks.append(rr.GrpcSink(spawn_loopback_viewer()))
         if connect:
             sinks.append(rr.GrpcSink(connect))
         rec.set_sinks(*sinks, default_blueprint=bp)
@@ -693,160 +683,3 @@ def record_measured(run: Any, path: str | os.PathLike[str] | None = None, *,
 
 # ---------------------------------------------------------------------------------------------
 # Viewer and screenshots
-
-
-def _rerun_cmd() -> list[str]:
-    exe = shutil.which("rerun")
-    if exe is None:
-        cand = Path(sys.executable).with_name("rerun")
-        if cand.exists():
-            exe = str(cand)
-    if exe is None:
-        raise ViewerError("the Rerun viewer executable 'rerun' was not found on PATH (it comes "
-                          "with the rerun-sdk wheel: activate the environment it is installed in)")
-    return [exe]
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _wait_port(port: int, proc: subprocess.Popen[bytes], timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise ViewerError(f"the Rerun viewer exited at start (code {proc.returncode}); "
-                              "is there a display? (headless: use screenshot())")
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
-                return
-        except OSError:
-            time.sleep(0.1)
-    raise ViewerError(f"the Rerun viewer did not listen on 127.0.0.1:{port} "
-                      f"within {timeout_s:g} s")
-
-
-def _spawn_loopback_viewer(timeout_s: float = 20.0) -> str:
-    """Start a detached viewer bound to 127.0.0.1 on a free port; return its gRPC URL."""
-    port = _free_port()
-    cmd = _rerun_cmd() + ["--port", str(port), "--bind", "127.0.0.1", "--expect-data-soon"]
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    _wait_port(port, proc, timeout_s)
-    return f"rerun+http://127.0.0.1:{port}/proxy"
-
-
-def open_viewer(path: str | os.PathLike[str], *, wait: bool = False) -> subprocess.Popen[bytes]:
-    """Open a ``.rrd`` file in the Rerun viewer, its server bound to 127.0.0.1 only.
-
-    Runs ``rerun --port auto --bind 127.0.0.1 FILE.rrd`` (without ``--bind`` the viewer
-    listens on 0.0.0.0:9876).
-
-    Parameters
-    ----------
-    path
-        The recording.
-    wait
-        Block until the viewer window is closed.
-
-    Returns
-    -------
-    subprocess.Popen
-        The viewer process.
-
-    Raises
-    ------
-    InputError
-        ``path`` does not exist.
-    ViewerError
-        No viewer executable.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: no such recording")
-    cmd = _rerun_cmd() + ["--port", "auto", "--bind", "127.0.0.1", str(p)]
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, start_new_session=not wait)
-    if wait:
-        proc.wait()
-    return proc
-
-
-def screenshot(rrd_path: str | os.PathLike[str], png_path: str | os.PathLike[str], *,
-               size: tuple[int, int] = (1600, 1000), max_width: int | None = None,
-               timeout_s: float = 180.0) -> Path:
-    """Take a headless screenshot of the viewer showing a recording (with its blueprint).
-
-    Runs ``xvfb-run -a rerun --screenshot-to PNG --window-size WxH --hide-welcome-screen
-    --port auto --bind 127.0.0.1 FILE.rrd`` (8–12 s). Needs Debian's ``xvfb``, ``xauth``,
-    ``mesa-vulkan-drivers``, ``libgl1-mesa-dri``, ``libegl1``, ``libxkbcommon-x11-0`` and
-    ``libvulkan1``.
-
-    Parameters
-    ----------
-    rrd_path
-        The recording.
-    png_path
-        Where to write the PNG; parent folders are created.
-    size
-        Window size, logical px (width, height). The viewer renders at 2 px per logical px,
-        so the PNG is twice as large (3200 × 2000 for the default).
-    max_width
-        If given, scale the PNG down to at most this width, px (with Pillow, which matplotlib
-        brings along), e.g. 1600 for a picture to commit.
-    timeout_s
-        Give up after this long, s.
-
-    Returns
-    -------
-    Path
-        ``png_path``.
-
-    Raises
-    ------
-    InputError
-        ``rrd_path`` does not exist.
-    ViewerError
-        ``xvfb-run`` is missing, the viewer failed or wrote no PNG.
-    """
-    rrd, png = Path(rrd_path), Path(png_path)
-    if not rrd.is_file():
-        raise InputError(f"{rrd}: no such recording")
-    xvfb = shutil.which("xvfb-run")
-    if xvfb is None:
-        raise ViewerError("screenshot: 'xvfb-run' not found; install it with `apt-get install -y "
-                          "xvfb xauth mesa-vulkan-drivers libgl1-mesa-dri libegl1 "
-                          "libxkbcommon-x11-0 libvulkan1`")
-    w, h = (int(x) for x in size)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    if png.exists():
-        png.unlink()
-    cmd = [xvfb, "-a"] + _rerun_cmd() + [
-        "--screenshot-to", str(png), "--window-size", f"{w}x{h}", "--hide-welcome-screen",
-        "--port", "auto", "--bind", "127.0.0.1", str(rrd)]
-    try:
-        cp = subprocess.run(cmd, stdin=subprocess.DEVNULL, capture_output=True,
-                            timeout=timeout_s, check=False)
-    except subprocess.TimeoutExpired:
-        raise ViewerError(f"screenshot: the viewer took more than {timeout_s:g} s") from None
-    if cp.returncode != 0 or not png.is_file():
-        tail = (cp.stderr or b"").decode(errors="replace").strip().splitlines()[-8:]
-        raise ViewerError(f"screenshot: `{' '.join(cmd)}` failed (code {cp.returncode}), "
-                          f"no {png}: " + " / ".join(tail))
-    if max_width is not None:
-        _shrink_png(png, int(max_width))
-    return png
-
-
-def _shrink_png(png: Path, max_width: int) -> None:
-    try:
-        from PIL import Image
-    except ImportError:  # pragma: no cover - Pillow comes with matplotlib
-        raise ViewerError("screenshot: max_width needs Pillow (pip install pillow)") from None
-    with Image.open(png) as im:
-        if im.width <= max_width:
-            return
-        h = round(im.height * max_width / im.width)
-        small = im.convert("RGB").resize((max_width, h), Image.Resampling.LANCZOS)
-    small.save(png, optimize=True)

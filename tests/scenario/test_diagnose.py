@@ -9,6 +9,7 @@ on that the nominal model lacks, a few per-cent deviations of declared parameter
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 import tomllib
@@ -21,7 +22,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import synthetic  # noqa: E402
 
-from hmt_mj.diagnosis.diagnose import diagnose, write_params_toml, write_report  # noqa: E402
+from hmt_mj.cli.data import add_parsers, cmd_diagnose, cmd_replay  # noqa: E402
+from hmt_mj.diagnosis.diagnose import diagnose  # noqa: E402
+from hmt_mj.diagnosis.report import write_params_toml, write_report  # noqa: E402
 from hmt_mj.params import Params, load_params  # noqa: E402
 from hmt_mj.plant.effects import effect_class, names  # noqa: E402
 
@@ -141,10 +144,6 @@ def test_params_toml_round_trip(tmp_path: Path):
 
 
 def test_cli_parsers_register():
-    import argparse
-
-    from hmt_mj.diagnosis.diagnose import add_parsers, cmd_diagnose, cmd_replay
-
     ap = argparse.ArgumentParser()
     add_parsers(ap.add_subparsers(dest="command"))
     a = ap.parse_args(["replay", "x.json", "--json"])

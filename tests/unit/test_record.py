@@ -17,6 +17,7 @@ import pytest
 
 from hmt_mj.errors import InputError
 from hmt_mj.io import recording as record
+from hmt_mj.io import viewer
 from hmt_mj.sim.result import RunResult
 from hmt_mj.units import PA_TO_BAR, RAD_S_TO_RPM
 
@@ -238,8 +239,8 @@ def test_screenshot_without_xvfb(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     real = record.shutil.which
     monkeypatch.setattr(record.shutil, "which",
                         lambda name: None if name == "xvfb-run" else real(name))
-    with pytest.raises(record.ViewerError, match="xvfb-run"):
-        record.screenshot(out, tmp_path / "s.png")
+    with pytest.raises(viewer.ViewerError, match="xvfb-run"):
+        viewer.screenshot(out, tmp_path / "s.png")
 
 
 def test_importing_record_does_not_import_rerun() -> None:

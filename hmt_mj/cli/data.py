@@ -1,0 +1,163 @@
+"""Commands on measured data and recordings: ``identify-hysteresis``, ``view``, ``replay``,
+``diagnose``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hmt_mj.analysis.identify import identify_mpi
+from hmt_mj.cli.options import add_json_arg
+from hmt_mj.cli.output import dump_json, print_kv, print_table
+from hmt_mj.diagnosis.diagnose import diagnose
+from hmt_mj.diagnosis.replay import compare, error_rows, replay
+from hmt_mj.diagnosis.report import write_report
+from hmt_mj.errors import InputError
+from hmt_mj.io import recording as record
+from hmt_mj.io.measurement import MeasuredRun, UnknownColumnWarning, load_run
+from hmt_mj.io.viewer import open_viewer
+from hmt_mj.params import Params, load_params
+from hmt_mj.sim.result import RunResult
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    """Identify the MPI hysteresis model from a measured open-loop record."""
+    run = load_run(args.run)
+    for ch in ("u_stroke", "istroke"):
+        if not run.has(ch):
+            raise InputError(f"{args.run}: column {ch!r} is required for identification")
+    res = identify_mpi(np.asarray(run["u_stroke"]), np.asarray(run["istroke"]),
+                       time_s=np.asarray(run.time_s))
+    if args.save:
+        res.model.save(args.save)
+    d = {"run": str(args.run), "n_samples": res.n_samples,
+         "nccp": res.nccp, "nccp_definition": "max_tau R_xy(tau) / max(R_xx(0), R_yy(0)) "
+         "(PHYSICS.md 2.7; penalises gain errors)",
+         "rms_error": res.rms_error, "rms_error_pct_full_stroke": 100.0 * res.rms_error,
+         "max_error": res.max_error, "model": res.model.to_dict(),
+         "saved_to": args.save}
+    if args.json:
+        dump_json(d)
+        return 0
+    print_kv({k: v for k, v in d.items() if k != "model"},
+             f"MPI identification from {args.run}")
+    print_kv({"r": res.model.r, "w_h": res.model.w_h, "d": res.model.d, "w_s": res.model.w_s},
+             "identified model")
+    return 0
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """Open a recording, a result or a measured run in the viewer."""
+    target = Path(args.target)
+    if target.suffix == ".rrd":
+        open_viewer(target)
+        return 0
+    if target.suffix == ".npz":
+        record.record_run(RunResult.load(target), None, spawn=True)
+        return 0
+    run = load_run(target)
+    record.record_measured(run, None, spawn=True)
+    return 0
+
+
+def _load(paths: Sequence[str]) -> list[MeasuredRun]:
+    runs = []
+    for p in paths:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UnknownColumnWarning)
+            runs.append(load_run(p))
+    return runs
+
+
+def _params_arg(args: Any) -> Params:
+    return load_params(getattr(args, "params", None))
+
+
+def cmd_replay(args: Any) -> int:
+    """``hmt-mj replay RUN``: per-channel error of the (nominal) model on a run."""
+    p = _params_arg(args)
+    out: dict[str, Any] = {}
+    for run in _load(args.run):
+        t0 = time.perf_counter()
+        res = replay(run, p)
+        errs = compare(run, res)
+        wall = time.perf_counter() - t0
+        out[run.name] = {"channels": [e.to_dict() for e in errs], "wall_s": wall,
+                         "normalisation": "nrms = rms / (0.5-99.5 % range of measured, "
+                                          "floored)"}
+        if not args.json:
+            print_table(error_rows(errs), title=f"replay of {run.name} ({wall:.2f} s); "
+                        "r = measured - model, nrms = rms / span of measured")
+    if args.json:
+        dump_json(out if len(out) > 1 else next(iter(out.values())))
+    return 0
+
+
+def cmd_diagnose(args: Any) -> int:
+    """``hmt-mj diagnose RUN [RUN ...]``: rank the library's effects, accept one or none."""
+    p = _params_arg(args)
+    runs = _load(args.run)
+
+    def progress(s: str) -> None:
+        print(s, file=sys.stderr)
+
+    d = diagnose(runs, p, workers=args.workers, max_nfev=args.max_nfev,
+                 candidates=args.candidates.split(",") if args.candidates else None,
+                 progress=None if args.json else progress)
+    paths: dict[str, Path] = {}
+    if args.out:
+        paths = write_report(d, args.out, record=not args.no_record)
+    if args.json:
+        obj = d.to_dict()
+        obj["files"] = {k: str(v) for k, v in paths.items()}
+        dump_json(obj)
+        return 0
+    print_kv({"accepted": d.accepted, "wall_s": d.wall_s, "workers": d.workers}, "diagnosis")
+    print_table([{"rank": i + 1, "effect": c.name, "gain_cv": c.gain_cv,
+                  "delta_bic": c.delta_bic, "own_gain": c.output_gain, "accepted": c.accepted,
+                  "params": ", ".join(f"{q['key'].split('.')[-1]}={q['value']:.4g}"
+                                      for q in c.parameters if q["key"].startswith("effects."))}
+                 for i, c in enumerate(d.ranking)], title="candidates")
+    print_table(d.channel_table(), title="channels")
+    print(d.summary)
+    for k, v in paths.items():
+        print(f"{k}: {v}")
+    return 0
+
+
+def add_parsers(sub: Any) -> None:
+    """Add ``identify-hysteresis``, ``view``, ``replay`` and ``diagnose`` to the subparsers."""
+    sp = sub.add_parser("identify-hysteresis",
+                        help="identify the swash-plate MPI model from an open-loop ramp record")
+    sp.add_argument("run", help="a measured run (CSV/Parquet/MF4 + JSON)")
+    sp.add_argument("--save", metavar="FILE.json", help="save the identified model")
+    add_json_arg(sp)
+    sp.set_defaults(func=cmd_identify)
+    sp = sub.add_parser("view", help="open a recording (.rrd), a result (.npz) or a measured run")
+    sp.add_argument("target")
+    sp.set_defaults(func=cmd_view)
+    sp = sub.add_parser("replay", help="replay a measured run open-loop and print the "
+                               "per-channel error")
+    sp.add_argument("run", nargs="+", help="measured run(s) (CSV/Parquet/MF4 + JSON)")
+    sp.add_argument("--params", metavar="FILE.toml", help="parameter overrides")
+    sp.add_argument("--json", action="store_true", help="print the result as JSON")
+    sp.set_defaults(func=cmd_replay)
+    sp = sub.add_parser("diagnose", help="find which effect of the library explains "
+                               "the residual; write a report")
+    sp.add_argument("run", nargs="+", help="measured run(s)")
+    sp.add_argument("--params", metavar="FILE.toml", help="the nominal model's overrides")
+    sp.add_argument("--out", metavar="DIR", help="write report.md, PNGs, calibrated.toml and "
+                    "the Rerun recording here")
+    sp.add_argument("--json", action="store_true", help="print one JSON object")
+    sp.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    sp.add_argument("--max-nfev", type=int, default=6, help="solver evaluations per fit")
+    sp.add_argument("--candidates", metavar="A,B", help="only these effects")
+    sp.add_argument("--no-record", action="store_true", help="no Rerun recording")
+    sp.set_defaults(func=cmd_diagnose)
