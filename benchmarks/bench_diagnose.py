@@ -16,6 +16,8 @@ import sys
 import time
 from pathlib import Path
 
+from hmt_mj.resources import shared_dir
+
 TARGET_S = 180.0
 
 
@@ -25,8 +27,7 @@ def main() -> int:
     from hmt_mj.io.measurement import load_run
     from hmt_mj.plant.effects import names
 
-    shared = Path(os.environ.get("HMT_MJ_SHARED", Path(__file__).resolve().parents[2] /
-                                 "shared"))
+    shared = shared_dir() or Path("shared")
     ap = argparse.ArgumentParser()
     ap.add_argument("run", nargs="?", default=str(shared / "bench" / "subshift-12-100nm.json"))
     ap.add_argument("--workers", type=int, default=2)

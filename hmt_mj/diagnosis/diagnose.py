@@ -53,10 +53,11 @@ from hmt_mj.diagnosis.calibrate import (
     informative_channels,
     set_values,
 )
-from hmt_mj.diagnosis.replay import ChannelError, compare, replay
+from hmt_mj.diagnosis.replay import OUTPUT_CHANNELS, ChannelError, compare, replay, span_floor
 from hmt_mj.errors import InputError, SimulationError
 from hmt_mj.io.measurement import MeasuredRun
 from hmt_mj.params import Params
+from hmt_mj.plant.effects import effect_class, names
 from hmt_mj.units import display_unit
 
 __all__ = [
@@ -89,8 +90,6 @@ def candidate_parameters(name: str, params: Params) -> list[FreeParameter]:
     metadata are used. Bounds: the field's default × [0.25, 4], intersected with its metadata
     (logarithmic scale for positive defaults); a zero default uses the metadata bounds.
     """
-    from hmt_mj.plant.effects import effect_class
-
     cls = effect_class(name)
     fields = {f.name: f for f in dataclasses.fields(cls.Params)}
     keys = list(getattr(cls, "fit_params", ()) or ())
@@ -413,8 +412,6 @@ def fit_channels(runs: Sequence[MeasuredRun],
     (its span exceeds 4× the span floor, :func:`hmt_mj.diagnosis.calibrate.informative_channels`) or
     misfit by the nominal model (RMS residual above 2× the span floor).
     """
-    from hmt_mj.diagnosis.replay import OUTPUT_CHANNELS, span_floor
-
     chosen = set()
     for r, errs in zip(runs, before, strict=True):
         chosen |= set(informative_channels(r))
@@ -467,8 +464,6 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     -------
     Diagnosis
     """
-    from hmt_mj.plant.effects import effect_class, names
-
     t_wall = time.perf_counter()
     say = progress or (lambda s: None)
     runs_l = [runs] if isinstance(runs, MeasuredRun) else list(runs)

@@ -111,6 +111,30 @@ def test_unstable_run_raises():
                  w_in_rad_s=167.55, tq_load_nm=300.0)
 
 
+def test_garbage_collector_is_on_again_after_a_run_that_raised():
+    # Bug (issue 10): simulate paused the collector and re-enabled it only on success, so every
+    # run that raised (a MuJoCo reset) left it off for the rest of the process.
+    import gc
+
+    p = P.replace({"sim": {"dt_s": 1e-3, "plant_dt_s": 1e-3}, "hsu": {"line_volume_m3": 1e-8}})
+
+    class Hold:
+        period_s = 0.001
+
+        def reset(self):
+            pass
+
+        def step(self, t, obs):
+            return Command(-0.7, [1, 0, 0, 0, 1, 0])
+
+    assert gc.isenabled()
+    with pytest.raises(SimulationError):
+        simulate(build_model(p), Hold(), duration_s=2.0,
+                 initial=InitialState(range=1, direction=1, istroke=-0.7),
+                 w_in_rad_s=167.55, tq_load_nm=300.0)
+    assert gc.isenabled(), "the garbage collector was left off by a run that raised"
+
+
 def test_controller_period_must_be_whole_multiple():
     class Odd:
         period_s = 0.0015

@@ -1,6 +1,6 @@
 """Peer check: the clutch element against the Modelica CoupledClutches reference results.
 
-Reference material: /work/shared/peers/coupled-clutches/README.md (model, parameters, the two
+Reference material: shared/peers/coupled-clutches/README.md (model, parameters, the two
 CSVs, the event table). Acceptance numbers are the project's (the brief of the clutch element).
 """
 
@@ -25,8 +25,9 @@ from hmt_mj.experiments.peer import (
     read_reference_csv,
     run_coupled_clutches,
 )
+from hmt_mj.resources import shared_dir
 
-PEERS = Path("/work/shared/peers/coupled-clutches")
+PEERS = (shared_dir() or Path("shared-not-found")) / "peers" / "coupled-clutches"
 SYSTEMMODELER = PEERS / "SystemModeler-5.0_ref.csv"
 MAPLESIM = PEERS / "MapleSim-2019_ref.csv"
 DT = 1e-5  # s; errors at 1e-4 are ~8x larger and close to the RMS bound (see the report)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import os
 import time
 from pathlib import Path
 
@@ -18,9 +17,9 @@ from hmt_mj.analysis.identify import (
 )
 from hmt_mj.errors import InputError
 from hmt_mj.physics.hysteresis import mpi_from_params, nccp, rms
+from hmt_mj.resources import shared_dir
 
-SHARED = Path(os.environ.get("HMT_MJ_SHARED")
-              or Path(__file__).resolve().parents[2].parent / "shared")
+SHARED = shared_dir() or Path("shared-not-found")
 BENCH_CSV = SHARED / "bench" / "hyst-ramp-40s.csv"
 
 # Paper (PHYSICS.md §3.1): "NCCP = 0.99 over 0–150 s". The RMS bound 0.025 is half the

@@ -1,0 +1,145 @@
+"""The analyses of a sweep table: the ``[[analysis]]`` tables of its spec.
+
+* ``kind = "threshold-search"``: per value of ``by``, the smallest grid value of ``search``
+  whose ``metric`` is ``>= at_least`` (or ``<= at_most``); optional ``compare`` (a metric, its
+  mean over the group) and ``tolerance`` (``|found − compare| <= tolerance``), ``plot`` (a PNG
+  path, relative to the table's folder).
+* ``kind = "share"``: per value of ``by`` (a path or a list of paths, optional), the share of
+  ok runs whose ``metric`` is ``< below`` (or ``> above``), with its 95 % Wilson score interval
+  (:func:`scipy.stats.binomtest`).
+
+``hmt-mj sweep`` prints them and writes ``FILE.analysis.json``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from hmt_mj.sweep.runner import STATUS_OK
+from hmt_mj.sweep.spec import Analysis, SweepSpec
+
+__all__ = ["analyse", "wilson"]
+
+
+def wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval of a binomial share ``k/n`` (NaN, NaN when ``n == 0``)."""
+    if n == 0:
+        return math.nan, math.nan
+    ci = stats.binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def _groups(rows: Sequence[Mapping[str, Any]], by: Sequence[str]) -> dict[tuple[Any, ...],
+                                                                          list[Mapping[str, Any]]]:
+    g: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
+    for r in rows:
+        g.setdefault(tuple(r[b] for b in by), []).append(r)
+    return g
+
+
+def analyse(spec: SweepSpec, table: Any, *, out_dir: str | Path | None = None
+            ) -> list[dict[str, Any]]:
+    """Run the spec's ``[[analysis]]`` tables on a sweep table.
+
+    Parameters
+    ----------
+    spec
+        The sweep.
+    table
+        Its table (:func:`hmt_mj.sweep.store.read_table`), or a list of row dicts.
+    out_dir
+        Where plots go (default: the current folder).
+
+    Returns
+    -------
+    list of dict
+        Per analysis: ``{"name", "kind", "definition", "rows": [...], "plot": path or None}``.
+        A threshold-search row: the ``by`` values, ``found`` (the smallest passing ``search``
+        value, NaN if none passes), ``monotone`` (every larger grid value passes too),
+        ``compare`` (mean of that metric over the group), ``difference`` = found − compare,
+        ``within_tolerance``. A share row: the ``by`` values, ``n`` (ok runs), ``n_event``,
+        ``share``, ``ci95_low``, ``ci95_high``, ``n_error`` (failed runs, not counted).
+    """
+    rows = table if isinstance(table, list) else table.to_pylist()
+    results = []
+    for a in spec.analyses:
+        groups = _groups(rows, a.by)
+        res_rows: list[dict[str, Any]] = []
+        plot = None
+        if a.kind == "share":
+            op = "<" if a.sense == "below" else ">"
+            definition = f"share of ok runs with {a.metric} {op} {a.threshold:g}"
+            for key, grp in groups.items():
+                ok = [r for r in grp if r["status"] == STATUS_OK]
+                ev = sum(1 for r in ok if (r[a.metric] < a.threshold if a.sense == "below"
+                                           else r[a.metric] > a.threshold))
+                lo, hi = wilson(ev, len(ok))
+                res_rows.append({**dict(zip(a.by, key, strict=True)), "n": len(ok),
+                                 "n_event": ev, "share": ev / len(ok) if ok else math.nan,
+                                 "ci95_low": lo, "ci95_high": hi,
+                                 "n_error": len(grp) - len(ok)})
+        else:
+            op = ">=" if a.sense == "at_least" else "<="
+            definition = (f"smallest {a.search} with {a.metric} {op} {a.threshold:g} "
+                          f"(failed runs count as not passing)")
+
+            def passes(r: Mapping[str, Any], a: Analysis = a) -> bool:
+                v = r[a.metric]
+                return r["status"] == STATUS_OK and (
+                    v >= a.threshold if a.sense == "at_least" else v <= a.threshold)
+
+            assert a.search is not None
+            for key, grp in groups.items():
+                srt = sorted(grp, key=lambda r, s=a.search: r[s])
+                ok_idx = [i for i, r in enumerate(srt) if passes(r)]
+                found = float(srt[ok_idx[0]][a.search]) if ok_idx else math.nan
+                mono = bool(ok_idx) and all(passes(r) for r in srt[ok_idx[0]:])
+                row = {**dict(zip(a.by, key, strict=True)), "found": found, "monotone": mono}
+                if a.compare is not None:
+                    vals = [r[a.compare] for r in grp if r["status"] == STATUS_OK]
+                    cmp = float(np.mean(vals)) if vals else math.nan
+                    row["compare"] = cmp
+                    row["difference"] = found - cmp
+                    if a.tolerance is not None:
+                        row["within_tolerance"] = bool(abs(found - cmp) <= a.tolerance)
+                res_rows.append(row)
+            if a.plot is not None:
+                plot = str(_plot_search(a, res_rows, Path(out_dir or ".") / a.plot))
+        results.append({"name": a.name, "kind": a.kind, "definition": definition,
+                        "rows": res_rows, "plot": plot})
+    return results
+
+
+def _plot_search(a: Analysis, rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
+    """Plot a threshold search: found (markers) and compare (line) against the first ``by``."""
+    import matplotlib  # heavy: only when plotting
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = [r[a.by[0]] for r in rows] if a.by else list(range(len(rows)))
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    ax.plot(x, [r["found"] for r in rows], "o", label=f"simulated: smallest {a.search} with "
+            f"{a.metric} {'≥' if a.sense == 'at_least' else '≤'} {a.threshold:g}")
+    if a.compare is not None:
+        ax.plot(x, [r["compare"] for r in rows], "-", label=a.compare)
+        if a.tolerance is not None:
+            c = np.asarray([r["compare"] for r in rows])
+            ax.fill_between(x, c - a.tolerance, c + a.tolerance, alpha=0.15,
+                            label=f"± {a.tolerance:g}")
+    ax.set_xlabel(a.by[0] if a.by else "group")
+    ax.set_ylabel(a.search or "")
+    ax.set_title(a.name)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

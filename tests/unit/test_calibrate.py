@@ -1,0 +1,78 @@
+"""The calibration's bookkeeping on a residual with a closed form (no simulation).
+
+A linear residual ``r(x) = a·(x − x*)`` has the Jacobian ``a`` everywhere, so the interval the
+calibration reports at any point is known exactly: ``se = sqrt(τ·σ²/(aᵀa))`` with
+``σ² = rᵀr/(m − k)`` at *that* point.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import optimize
+
+from hmt_mj.diagnosis import calibrate as cal
+from hmt_mj.diagnosis.calibrate import FreeParameter, calibrate
+from hmt_mj.params import Params
+
+A = np.array([1.0, 2.0, -1.5, 0.5])
+X_TRUE = 0.12
+
+
+class LinearObjective:
+    """Duck-typed :class:`hmt_mj.diagnosis.calibrate.Objective` with ``r = A·(x − X_TRUE)``."""
+
+    def __init__(self, free: FreeParameter) -> None:
+        self.free = (free,)
+        self.n_sims = 0
+        self.trace: list[float] = []
+
+    def residual(self, x) -> np.ndarray:
+        self.n_sims += 1
+        r = A * (float(x[0]) - X_TRUE) + np.array([0.01, -0.02, 0.015, 0.005])
+        self.trace.append(float(r @ r))
+        return r
+
+    def residual_u(self, u) -> np.ndarray:
+        return self.residual([self.free[0].to_x(float(u[0]))])
+
+    def tau(self, x) -> float:
+        return 1.0
+
+    def params_at(self, x) -> Params:
+        return Params()
+
+
+def _free() -> FreeParameter:
+    return FreeParameter(key="clutch.mu", start=0.10, lo=0.05, hi=0.20, unit="1")
+
+
+def test_intervals_belong_to_the_start_point_when_the_start_is_kept(monkeypatch):
+    # Bug (issue 10): when the solver ended worse than the start, the start values were kept
+    # but the solver's Jacobian from its end point was used for their intervals.
+    def worse_end(fun, u0, **kw):
+        u_end = np.array([0.99])
+        return optimize.OptimizeResult(x=u_end, fun=fun(u_end) * 10.0, status=1,
+                                       message="fake end point",
+                                       jac=np.full((A.size, 1), 1e3))
+
+    monkeypatch.setattr(cal.optimize, "least_squares", worse_end)
+    res = calibrate([], [_free()], objective=LinearObjective(_free()), search_evals=0)
+    assert "start values kept" in res.message
+    assert res.x[0] == pytest.approx(0.10)
+    # the Jacobian in x is A (the residual is linear): the reported one must be it
+    np.testing.assert_allclose(res.jac[:, 0], A, rtol=1e-6)
+    r = res.residual
+    se = np.sqrt((r @ r) / (A.size - 1) / (A @ A))
+    assert res.stderr[0] == pytest.approx(se, rel=1e-6)
+
+
+def test_intervals_at_the_solution_on_a_linear_residual():
+    res = calibrate([], [_free()], objective=LinearObjective(_free()), search_evals=0,
+                    max_nfev=20)
+    np.testing.assert_allclose(res.jac[:, 0], A, rtol=1e-5)
+    # least squares of r = A·(x − x*) + e: x = x* − (A·e)/(A·A)
+    e = np.array([0.01, -0.02, 0.015, 0.005])
+    assert res.x[0] == pytest.approx(X_TRUE - (A @ e) / (A @ A), abs=1e-6)
+    lo, hi = res.ci95[0]
+    assert lo < res.x[0] < hi
