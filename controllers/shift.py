@@ -260,13 +260,13 @@ class LaunchTcu:
     delay
         As in :class:`SubShiftSequencer`.
     leakage_correction
-        Correct the synchronous stroke for the HSU leakage (PHYSICS.md §5 items 4–5: the motor
-        runs slow by C_L·ΔP/D_m, so the stroke that synchronises the clutch shafts is offset by
-        C_L·ΔP/(D_p·ω_pump); ΔP swaps sign and size at the shift). The stroke is held at the
-        mean of the two ranges' points, ``C_L·(ΔP_off + ΔP_on)/(2·D_p·ω_pump)`` from the
-        ideal one, with ΔP_off measured and ΔP_on predicted from the lever statics for the same
-        output torque (:func:`hmt_mj.physics.kinematics.hsu_pressure_per_output_torque`): the largest
-        speed mismatch, at the kiss or after the handover, is then half the swing.
+        Correct the synchronous stroke for the HSU leakage (PHYSICS.md §5 items 4–5: the motor runs
+        slow by C_L·ΔP/D_m, so the stroke that synchronises the clutch shafts is offset by
+        C_L·ΔP/(D_p·ω_pump); ΔP swaps sign and size at the shift). The stroke is held at the mean of
+        the two ranges' points, ``C_L·(ΔP_off + ΔP_on)/(2·D_p·ω_pump)`` from the ideal one, with
+        ΔP_off measured and ΔP_on predicted from the lever statics for the same output torque
+        (:func:`hmt_mj.physics.kinematics.hsu_pressure_per_output_torque`): the largest speed
+        mismatch, at the kiss or after the handover, is then half the swing.
     speed_kp, speed_ki
         Speed-error trim gains, km/h → stroke via the range line's slope (1 and 1/s).
     load_filter_s

@@ -2,10 +2,12 @@
 
 A controller is any object with ``period_s``, ``reset()`` and ``step(t_s, obs) -> Command``
 (:class:`Controller`). The simulation calls ``step`` every ``period_s`` seconds, which must be a
-whole multiple of the plant period (itself a whole multiple of the physics timestep). The
-controller reads named observations in SI units and writes named commands; it never touches
-MuJoCo. ``controllers/`` holds the implementations and imports only this module (and the pure
-models of :mod:`hmt_mj.physics.hysteresis`, :mod:`hmt_mj.physics.kinematics` and :mod:`hmt_mj.params`).
+whole multiple of the plant period (itself a whole multiple of the physics timestep). The controller
+reads named observations in SI units and writes named commands; it never touches MuJoCo.
+``controllers/`` (shipped as :mod:`hmt_mj.controllers`) holds the implementations; they import
+only this module, :mod:`hmt_mj.params` and the closed-form physics of :mod:`hmt_mj.physics` (the
+hysteresis inverse, the kinematics, the servo model, the timing law), never the plant
+(``tests/unit/test_layers.py``).
 
 For speed, :class:`Observation` and :class:`Command` are small mutable objects reused every
 call (allocating a dataclass per call costs more than the controller itself). A controller must

@@ -373,10 +373,12 @@ class DrivelineComplianceParams(ParamsBase):
     """Parameters of the compliant HMT output coupling."""
 
     stiffness_nm_rad: float = sourced(
-        1.0e4, "PHYSICS.md §5 item 8 (assumed)" + ": bench output cardan shaft, torque flange and dyno coupling referred "
-        "to the HMT output; mode sqrt(k/J_veh)/2π = 7.9 Hz", "N·m/rad", lo=0.0, lo_open=True)
+        1.0e4, "PHYSICS.md §5 item 8 (assumed): bench output cardan shaft, torque flange and dyno "
+        "coupling referred to the HMT output; mode sqrt(k/J_veh)/2π = 7.9 Hz",
+        "N·m/rad", lo=0.0, lo_open=True)
     damping_ratio: float = sourced(
-        0.05, "PHYSICS.md §5 item 8 (assumed)" + ": low end of the damping ratio 0.05-0.2", "1", lo=0.0, hi=2.0)
+        0.05, "PHYSICS.md §5 item 8 (assumed): low end of the damping ratio 0.05-0.2",
+        "1", lo=0.0, hi=2.0)
 
     def damping_nm_s_rad(self, vehicle_inertia_kgm2: float) -> float:
         """Damping c = 2ζ·sqrt(k·J_veh), N·m·s/rad."""
@@ -388,11 +390,11 @@ class GearBacklashParams(ParamsBase):
     """Parameters of the backlash in the HMT output coupling."""
 
     lash_rad: float = sourced(
-        0.02, "PHYSICS.md §5 item 9 (assumed)" + ": total play of the final meshes and couplings seen from the HMT output "
-        "(1.15°)", "rad", lo=0.0, hi=0.5)
+        0.02, "PHYSICS.md §5 item 9 (assumed): total play of the final meshes and couplings seen "
+        "from the HMT output (1.15°)", "rad", lo=0.0, hi=0.5)
     contact_stiffness_nm_rad: float = sourced(
-        1.0e5, "PHYSICS.md §5 item 9 (assumed)" + ": mesh and shaft stiffness referred to the HMT output (contact mode "
-        "25 Hz on the vehicle inertia)", "N·m/rad", lo=0.0, lo_open=True)
+        1.0e5, "PHYSICS.md §5 item 9 (assumed): mesh and shaft stiffness referred to the HMT "
+        "output (contact mode 25 Hz on the vehicle inertia)", "N·m/rad", lo=0.0, lo_open=True)
     contact_damping_ratio: float = sourced(
         0.1, "PHYSICS.md §5 item 8 (assumed): damping ratio 0.05-0.2", "1", lo=0.0, hi=2.0)
 
@@ -405,8 +407,8 @@ class HsuLeakagePressureParams(ParamsBase):
         200.0 * BAR_TO_PA, "PHYSICS.md §5 item 4 (assumed): pressure at which the leakage "
         "coefficient has doubled", "Pa", lo=0.0, lo_open=True)
     exponent: float = sourced(
-        1.0, "PHYSICS.md §5 item 4 (assumed): 1 = linear growth C_L0·(1 + |ΔP|/p_ref)", "1",
-        lo=0.0, lo_open=True, hi=4.0)
+        1.0, "PHYSICS.md §5 item 4 (assumed): 1 = linear growth C_L0·(1 + |ΔP|/p_ref)",
+        "1", lo=0.0, lo_open=True, hi=4.0)
 
     def factor(self, dp_pa: float) -> float:
         """C_L(ΔP)/C_L0 for a pressure difference ``dp_pa`` (Pa)."""
@@ -418,15 +420,15 @@ class LineSagParams(ParamsBase):
     """Parameters of the flow-limited clutch supply and the lubrication circuit A."""
 
     plateau_pressure_pa: float = sourced(
-        5.0 * BAR_TO_PA, "PHYSICS.md §3.3 P_SV (assumed); shared/bench/INDEX.md: ~5 bar "
-        "plateau after the kissing point", "Pa", lo=0.0)
+        5.0 * BAR_TO_PA, "PHYSICS.md §3.3 P_SV (assumed); shared/bench/INDEX.md: ~5 bar plateau "
+        "after the kissing point", "Pa", lo=0.0)
     supply_flow_m3_s: float = sourced(
         80.0e-6, "PHYSICS.md §5 item 1 (assumed): flow left for the clutch line after the "
         "priority consumers; sag p_nom·(q/q_fill)² = 15 bar as on the bench (19.6 -> 15.4 bar)",
         "m³/s", lo=0.0, lo_open=True)
     lube_fill_volume_m3: float = sourced(
-        12.0e-6, "PHYSICS.md §5 item 2 (assumed): circuit A volume; plateau V_A/q = 0.15 s "
-        "(bench ~0.15 s, PHYSICS.md 0.1-0.2 s)", "m³", lo=0.0)
+        12.0e-6, "PHYSICS.md §5 item 2 (assumed): circuit A volume; plateau V_A/q = 0.15 s (bench "
+        "~0.15 s, PHYSICS.md 0.1-0.2 s)", "m³", lo=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -434,8 +436,8 @@ class OpenClutchDragParams(ParamsBase):
     """Parameters of the open-pack drag."""
 
     drag_nm_s_rad: float = sourced(
-        0.086, "PHYSICS.md §5 item 10 (estimate, assumed): 4.5/13.6/27 N·m at 500/1500/3000 "
-        "r/min pack slip", "N·m·s/rad", lo=0.0)
+        0.086, "PHYSICS.md §5 item 10 (estimate, assumed): 4.5/13.6/27 N·m at 500/1500/3000 r/min "
+        "pack slip", "N·m·s/rad", lo=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -443,18 +445,23 @@ class SensorLagParams(ParamsBase):
     """Dead time and first-order time constant per sensor group."""
 
     torque_dead_time_s: float = sourced(
-        0.001, "PHYSICS.md §5 item 17 (assumed)" + ": one DAQ sample at 1 kHz", "s", lo=0.0, hi=1.0)
+        0.001, "PHYSICS.md §5 item 17 (assumed): one DAQ sample at 1 kHz", "s", lo=0.0, hi=1.0)
     torque_time_constant_s: float = sourced(
-        0.005, "PHYSICS.md §5 item 17 (assumed)" + ": torque-sensor amplifier low-pass, about 32 Hz", "s", lo=0.0, hi=1.0)
+        0.005, "PHYSICS.md §5 item 17 (assumed): torque-sensor amplifier low-pass, about 32 Hz",
+        "s", lo=0.0, hi=1.0)
     speed_dead_time_s: float = sourced(
-        0.010, "PHYSICS.md §5 item 17 (assumed)" + ": speed calculated over a 10 ms pulse-count window, published one window "
-        "late", "s", lo=0.0, hi=1.0)
-    speed_time_constant_s: float = sourced(0.0, "PHYSICS.md §5 item 17 (assumed)" + ": none by default", "s", lo=0.0, hi=1.0)
-    pressure_dead_time_s: float = sourced(0.0, "PHYSICS.md §5 item 17 (assumed)" + ": none by default", "s", lo=0.0, hi=1.0)
-    pressure_time_constant_s: float = sourced(0.0, "PHYSICS.md §5 item 17 (assumed)" + ": none by default", "s", lo=0.0,
-                                              hi=1.0)
-    stroke_dead_time_s: float = sourced(0.0, "PHYSICS.md §5 item 17 (assumed)" + ": none by default", "s", lo=0.0, hi=1.0)
-    stroke_time_constant_s: float = sourced(0.0, "PHYSICS.md §5 item 17 (assumed)" + ": none by default", "s", lo=0.0, hi=1.0)
+        0.010, "PHYSICS.md §5 item 17 (assumed): speed calculated over a 10 ms pulse-count "
+        "window, published one window late", "s", lo=0.0, hi=1.0)
+    speed_time_constant_s: float = sourced(
+        0.0, "PHYSICS.md §5 item 17 (assumed): none by default", "s", lo=0.0, hi=1.0)
+    pressure_dead_time_s: float = sourced(
+        0.0, "PHYSICS.md §5 item 17 (assumed): none by default", "s", lo=0.0, hi=1.0)
+    pressure_time_constant_s: float = sourced(
+        0.0, "PHYSICS.md §5 item 17 (assumed): none by default", "s", lo=0.0, hi=1.0)
+    stroke_dead_time_s: float = sourced(
+        0.0, "PHYSICS.md §5 item 17 (assumed): none by default", "s", lo=0.0, hi=1.0)
+    stroke_time_constant_s: float = sourced(
+        0.0, "PHYSICS.md §5 item 17 (assumed): none by default", "s", lo=0.0, hi=1.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -462,14 +469,14 @@ class SlipFrictionParams(ParamsBase):
     """Parameters of the slip-speed dependent friction coefficient."""
 
     static_ratio: float = sourced(
-        1.3, "PHYSICS.md §5 item 11 (assumed)" + ": μ_s/μ_k of wet paper-based pairs 1.1-1.4", "1", lo=0.0, lo_open=True,
-        hi=3.0)
+        1.3, "PHYSICS.md §5 item 11 (assumed): μ_s/μ_k of wet paper-based pairs 1.1-1.4",
+        "1", lo=0.0, lo_open=True, hi=3.0)
     stribeck_speed_rad_s: float = sourced(
-        2.0, "PHYSICS.md §5 item 11 (assumed)" + ": Stribeck speed 0.15 m/s at R_eff 75 mm (0.05-0.5 m/s)", "rad/s",
-        lo=0.0, lo_open=True)
+        2.0, "PHYSICS.md §5 item 11 (assumed): Stribeck speed 0.15 m/s at R_eff 75 mm (0.05-0.5 "
+        "m/s)", "rad/s", lo=0.0, lo_open=True)
     slope_per_rad_s: float = sourced(
-        0.0, "PHYSICS.md §5 item 11 (assumed)" + ": relative μ-v slope of the hydrodynamic part, none by default",
-        "1/(rad/s)", lo=-0.1, hi=0.1)
+        0.0, "PHYSICS.md §5 item 11 (assumed): relative μ-v slope of the hydrodynamic part, none "
+        "by default", "1/(rad/s)", lo=-0.1, hi=0.1)
 
     def mu_ratio(self, v_rad_s: float) -> float:
         """μ(v)/μ_k at pack slip speed ``v_rad_s`` (rad/s)."""
@@ -483,10 +490,11 @@ class SwashRateLimitParams(ParamsBase):
     """Stroke-rate bounds of the servo."""
 
     rate_up_1_s: float = sourced(
-        2.0, "PHYSICS.md §5 item 12 (assumed)" + ": servo flow 12 cm³/s with A_pis 4 cm², x_max 15 mm (§1.4)", "1/s",
-        lo=0.0, lo_open=True)
+        2.0, "PHYSICS.md §5 item 12 (assumed): servo flow 12 cm³/s with A_pis 4 cm², x_max 15 mm "
+        "(§1.4)", "1/s", lo=0.0, lo_open=True)
     rate_down_1_s: float = sourced(
-        2.0, "PHYSICS.md §5 item 12 (assumed)" + ": same as up (symmetric) by default", "1/s", lo=0.0, lo_open=True)
+        2.0, "PHYSICS.md §5 item 12 (assumed): same as up (symmetric) by default",
+        "1/s", lo=0.0, lo_open=True)
 
 
 EFFECT_PARAMS: Mapping[str, type[ParamsBase]] = MappingProxyType({
@@ -502,7 +510,8 @@ EFFECT_PARAMS: Mapping[str, type[ParamsBase]] = MappingProxyType({
 """Effect name -> its parameter class (the name of its module in :mod:`hmt_mj.plant.effects`)."""
 
 
-def validate_effect(name: str, values: Mapping[str, Any], origin: str = "effects") -> dict[str, Any]:
+def validate_effect(name: str, values: Mapping[str, Any],
+                    origin: str = "effects") -> dict[str, Any]:
     """Check one ``[effects.NAME]`` table; returns the validated values (``enabled`` included).
 
     Raises

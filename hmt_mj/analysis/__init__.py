@@ -1,7 +1,7 @@
 """Analyses of recorded signals (layer 7): no simulation runs here.
 
 Shift-quality metrics (:mod:`.metrics`), the residual between a measured and a simulated run
-(:mod:`.residual`), the hysteresis identification (:mod:`.identify`), signal definitions shared
-by those (:mod:`.signals`) and the kinematics figure (:mod:`.plots`). A new metric goes into
+(:mod:`.residual`), the hysteresis identification (:mod:`.identify`) and the kinematics figure
+(:mod:`.plots`). A new metric goes into
 :mod:`.metrics`.
 """

@@ -1,3 +1,5 @@
+"""``python -m hmt_mj.cli``: the ``hmt-mj`` command."""
+
 import sys
 
 from hmt_mj.cli.main import main

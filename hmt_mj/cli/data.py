@@ -1,5 +1,7 @@
-"""Commands on measured data and recordings: ``identify-hysteresis``, ``view``, ``replay``,
-``diagnose``."""
+"""Commands on measured data and recordings.
+
+``identify-hysteresis``, ``view``, ``replay`` and ``diagnose``.
+"""
 
 from __future__ import annotations
 

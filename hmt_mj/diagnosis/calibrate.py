@@ -1,8 +1,8 @@
 """Calibration of declared (and effect) parameters against measured runs, with intervals.
 
-The model is replayed open-loop on every run (:func:`hmt_mj.diagnosis.replay.replay`) and the weighted
-residual of the selected output channels is minimised by bounded, finite-difference nonlinear
-least squares (:func:`scipy.optimize.least_squares`, trust-region reflective).
+The model is replayed open-loop on every run (:func:`hmt_mj.diagnosis.replay.replay`) and the
+weighted residual of the selected output channels is minimised by bounded, finite-difference
+nonlinear least squares (:func:`scipy.optimize.least_squares`, trust-region reflective).
 
 Why not ``mujoco.sysid``
 ------------------------

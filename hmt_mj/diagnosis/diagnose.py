@@ -3,10 +3,10 @@
 Procedure (``docs/diagnosis.md`` explains the choices):
 
 1. **Before.** Replay every run with the nominal parameters; per-channel errors and residual
-   analysis (:mod:`hmt_mj.analysis.residual`). The residual weights ``σ`` (run, channel) are the nominal
-   RMS residuals, fixed for every model below, so that all costs are comparable.
-2. **Baseline.** Calibrate the declared parameters (default :data:`DECLARED`) alone.
-3. **Candidates.** For every effect of the library (:func:`hmt_mj.plant.effects.names`), switch it on
+   analysis (:mod:`hmt_mj.analysis.residual`). The residual weights ``σ`` (run, channel) are the
+   nominal RMS residuals, fixed for every model below, so that all costs are comparable.
+2. **Baseline.** Calibrate the declared parameters (default :data:`DECLARED`) alone. 3.
+**Candidates.** For every effect of the library (:func:`hmt_mj.plant.effects.names`), switch it on
    and fit its key parameters (:func:`candidate_parameters`) together with the declared ones,
    starting from the baseline optimum. The candidates run in a process pool (2 workers).
 4. **Cross-validation.** The samples are split in alternating time blocks (``block_s``, 0.1 s)

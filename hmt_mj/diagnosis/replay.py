@@ -214,6 +214,15 @@ def resample(result: RunResult, t_s: np.ndarray) -> RunResult:
     return RunResult(sig, dict(result.meta))
 
 
+MIN_REPLAY_SAMPLES = 16
+"""Fewest samples a run must have to be replayed (15 plant periods at the bench's 1 kHz).
+
+:func:`smooth_speed` returns the measured input speed *unfiltered* below 16 samples (its
+zero-phase 2nd-order Butterworth pads 9 samples at each end, which must lie inside the run).
+A shorter run would drive the model's speed loop with raw sensor noise (0.5 r/min becomes
+±20 N·m, module docstring), so its residual would measure that noise, not the model."""
+
+
 def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
            apply_rig: bool = True, name: str | None = None,
            settle_s: float = SETTLE_S) -> RunResult:
@@ -255,8 +264,11 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
         if not run.has(need):
             raise InputError(f"replay: run {run.name!r}: input channel {need!r} is missing; a "
                              "replay needs the bench's speed and load set points")
-    if len(run) < 2:
-        raise InputError(f"replay: run {run.name!r}: needs at least 2 samples")
+    if len(run) < MIN_REPLAY_SAMPLES:
+        raise InputError(f"replay: run {run.name!r}: {len(run)} samples, too short for a replay; "
+                         f"at least MIN_REPLAY_SAMPLES = {MIN_REPLAY_SAMPLES} are needed "
+                         "(smooth_speed cannot low-pass filter a shorter input speed, and the "
+                         "model's speed loop would replay its sensor noise)")
     p = params if params is not None else Params()
     if apply_rig:
         p = rig_params(run, p)
@@ -287,7 +299,7 @@ def smooth_speed(w: np.ndarray, fs_hz: float, cutoff_hz: float = W_IN_CUTOFF_HZ)
     """Zero-phase 2nd-order Butterworth low-pass of a measured speed (rad/s)."""
     from scipy import signal
 
-    if cutoff_hz <= 0 or cutoff_hz >= 0.5 * fs_hz or w.size < 16:
+    if cutoff_hz <= 0 or cutoff_hz >= 0.5 * fs_hz or w.size < MIN_REPLAY_SAMPLES:
         return w
     b, a = signal.butter(2, cutoff_hz / (0.5 * fs_hz))
     return signal.filtfilt(b, a, w, padtype="constant" if w.size < 30 else "odd",
@@ -400,7 +412,7 @@ def compare(run: MeasuredRun, result: RunResult, channels: Iterable[str] | None 
 
 
 def error_rows(errors: Sequence[ChannelError]) -> list[dict[str, Any]]:
-    """Table rows (for :func:`hmt_mj.cli.main.print_table`), with pressures in bar, speeds in r/min."""
+    """Table rows (for :func:`hmt_mj.cli.output.print_table`), pressures in bar, speeds in r/min."""
     rows = []
     for e in errors:
         f, u = display_of_si_unit(e.unit)

@@ -1,5 +1,7 @@
-"""The diagnosis's outputs: the calibrated parameter file, the Markdown report with its plots,
-and the Rerun overlay of measured, model before and model after.
+"""The diagnosis's outputs: calibrated parameters, report, plots and overlay recording.
+
+The calibrated parameter file, the Markdown report with its plots, and the Rerun overlay of
+measured, model before and model after.
 
 The algorithm is :mod:`hmt_mj.diagnosis.diagnose`; this module only writes what it found.
 """

@@ -134,8 +134,8 @@ def stroke_control(p: Params, istroke0: float, *, compensated: bool = True,
                    mpi: MPIModel | None = None) -> StrokeControl:
     """The project's stroke controller for rig ``p``.
 
-    Servo-derived PI (see :mod:`hmt_mj.controllers.stroke`), servo-lag feedforward, and the inverse of
-    ``mpi`` (default: the rig's own hysteresis model) unless ``compensated`` is false.
+    Servo-derived PI (see :mod:`hmt_mj.controllers.stroke`), servo-lag feedforward, and the inverse
+    of ``mpi`` (default: the rig's own hysteresis model) unless ``compensated`` is false.
     """
     kp, ki = _stroke_pi(p)
     inv = (mpi or mpi_from_params(p.swash)) if compensated else None
@@ -149,7 +149,7 @@ def _stroke_pi(p: Params) -> tuple[float, float]:
 
 def stroke_run(p: Params, name: str, reference: Callable[[float], float], duration_s: float,
                *, compensated: bool, mpi: MPIModel | None = None) -> RunResult:
-    """A stroke-tracking run on the unloaded HSU (2000 r/min, clutches open) following ``reference``."""
+    """A stroke-tracking run following ``reference``: HSU unloaded, 2000 r/min, clutches open."""
     ctl = stroke_control(p, reference(0.0), compensated=compensated, mpi=mpi)
     tcu = StrokeTracking(reference, ctl, OPEN)
     return run_rig(p, tcu, duration_s=duration_s,

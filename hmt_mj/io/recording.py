@@ -1,7 +1,8 @@
 """Rerun recordings of runs: columnar logging, a default blueprint, overlays, headless screenshots.
 
 This is the only module of hmt-mj that imports :mod:`rerun` (the viewer *process* is started by
-:mod:`hmt_mj.io.viewer`), and it does so lazily inside the functions (``import rerun`` costs ~0.5 s and ~80 MB), so importing :mod:`hmt_mj.io.recording` is cheap.
+:mod:`hmt_mj.io.viewer`), and it does so lazily inside the functions (``import rerun`` costs ~0.5 s
+and ~80 MB), so importing :mod:`hmt_mj.io.recording` is cheap.
 
 Everything is sent as columns (``send_columns`` on the ``sim_time`` duration timeline), never
 step by step, and converted to engineer units at the edge: shaft speeds in r/min, pressures in

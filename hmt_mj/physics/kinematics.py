@@ -183,7 +183,7 @@ def speed_ratio_line(p: Params, rng: int) -> tuple[float, float]:
 
 def stroke_for_speed(p: Params, v_kmh: float, rng: int, w_in_rad_s: float,
                      line: tuple[float, float] | None = None) -> float:
-    """The stroke that gives vehicle speed ``v_kmh`` (km/h) in range ``rng`` at input ``w_in_rad_s``.
+    """The stroke that gives vehicle speed ``v_kmh`` (km/h) in range ``rng`` at ``w_in_rad_s``.
 
     The range's speed-ratio line inverted (no leakage); ``line`` is
     :func:`speed_ratio_line`'s result, if the caller keeps it (the TCU, every period).

@@ -19,7 +19,7 @@ from hmt_mj.errors import InputError
 from hmt_mj.experiments.scenarios import run_subshift
 from hmt_mj.params import Params, load_params
 from hmt_mj.physics.topology import CLUTCHES, clutch_ratio
-from hmt_mj.plant.effects import REGISTRY, names
+from hmt_mj.plant.effects import REGISTRY, from_params, names
 from hmt_mj.plant.effects.slip_friction import SlipFrictionParams
 from hmt_mj.plant.model import build_model
 from hmt_mj.plant.swash import SwashPlate
@@ -79,7 +79,7 @@ def test_every_effect_is_registered_and_documented() -> None:
 
 def test_effects_are_off_by_default() -> None:
     assert dict(Params().effects) == {}
-    assert not list(__import__("hmt_mj.plant.effects", fromlist=["x"]).from_params(Params().effects))
+    assert not list(from_params(Params().effects))
 
 
 def test_parameter_file_switches_effects_on(tmp_path: Path) -> None:
@@ -90,7 +90,7 @@ def test_parameter_file_switches_effects_on(tmp_path: Path) -> None:
     p = load_params(f)
     assert p.effects["line_sag"] == {"enabled": True, "lube_fill_volume_m3": 2.0e-5}
     assert p.effects["sensor_lag"]["enabled"] is True
-    built = [type(e).name for e in __import__("hmt_mj.plant.effects", fromlist=["x"]).from_params(
+    built = [type(e).name for e in from_params(
         p.effects)]
     assert built == ["line_sag", "sensor_lag"]  # slip_friction is listed but disabled
 

@@ -24,6 +24,7 @@ from hmt_mj.errors import InputError
 from hmt_mj.io.measurement import (
     CHANNELS,
     FORMS,
+    ChannelSpec,
     InitialState,
     MeasuredRun,
     Rig,
@@ -39,6 +40,10 @@ BENCH = Path(SHARED) / "bench"
 BENCH_RUNS = sorted(p.stem for p in BENCH.glob("*.json")) if BENCH.is_dir() else []
 needs_bench = pytest.mark.skipif(
     not BENCH_RUNS, reason=f"bench datasets not found at {BENCH} (shared/bench is not checked out)"
+)
+BENCH_CASES = Path(SHARED) / "bench-cases"
+BENCH_CASE_RUNS = sorted(
+    str(p.relative_to(BENCH_CASES).with_suffix("")) for p in BENCH_CASES.glob("*/*.json")
 )
 
 asammdf = pytest.importorskip("asammdf", reason="asammdf (extra hmt-mj[mdf]) is not installed")
@@ -184,6 +189,16 @@ def test_every_bench_run_loads(name: str) -> None:
     assert set(run.inputs) | set(run.outputs) | {"time_s"} == set(run.channels)
     assert "w_in_rad_s" in run.inputs and "istroke" in run.outputs
     assert run.description.rig.line_pressure_pa == pytest.approx(20.0 * BAR_TO_PA)
+
+
+@pytest.mark.skipif(not BENCH_CASE_RUNS, reason=f"no bench cases at {BENCH_CASES}")
+@pytest.mark.parametrize("name", BENCH_CASE_RUNS)
+def test_every_bench_case_loads(name: str) -> None:
+    # The physical-range check must not refuse a real bench file (the limits would be wrong).
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        run = load_run(BENCH_CASES / name)
+    assert len(run) > 1000 and run.unknown_columns == {}
 
 
 @needs_bench
@@ -420,6 +435,124 @@ def test_valve_command_not_0_or_1(form: str, value: float, tmp_path: Path) -> No
     )
 
 
+# Physical ranges (the channel table). Sources of the numbers below:
+# - istroke, u_stroke, istroke_cmd are normalised to -1..1 (MEASUREMENT_FORMAT.md, Columns);
+#   the sensor margin is 5 % of the span 2 (NORMALISED_SENSOR_MARGIN), so -1.1..1.1 is accepted;
+# - a gauge pressure cannot be below absolute vacuum, about -1 bar (physics, VACUUM_GAUGE_BAR),
+#   with a 0.5 bar sensor margin (PRESSURE_SENSOR_MARGIN_BAR): >= -1.5 bar is accepted;
+# - speeds, torques and the HSU pressure difference have no physical bound.
+# Row 4 of base_columns() holds time_s = 0.003 s (1 kHz from 0); in a CSV it is line 5.
+
+
+def with_any_cell(cols: Columns, name: str, row: int, value: Any) -> Columns:
+    """Like with_cell, adding the column (all 0.0, valid for every channel) if it is missing."""
+    out = {k: list(v) for k, v in cols.items()}
+    out.setdefault(name, [0.0] * N_ROWS)[row] = value
+    return out
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_stroke_of_5_is_refused(form: str, tmp_path: Path) -> None:
+    # The corrupted bench file of the issue: istroke = 5, normalised to -1..1 by the format.
+    msg = refused(
+        write_run(tmp_path, form, with_cell(base_columns(), "istroke", 3, 5.0)),
+        f"run.{form}",
+        "column 'istroke'",
+        "5.0 at row 4",
+        "time_s = 0.003 s",
+        "physically be (-1 to 1;",
+        "sensor margin of 0.1",
+        "accepted: -1.1 to 1.1",
+    )
+    if form == "csv":
+        assert "row 4 (line 5)" in msg
+
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize(
+    ("column", "value", "needles"),
+    [
+        ("istroke", -1.1000001, ["-1.1000001 at row 4", "accepted: -1.1 to 1.1"]),
+        ("u_stroke", 1.2, ["1.2 at row 4", "accepted: -1.1 to 1.1"]),
+        ("istroke_cmd", -100.0, ["-100.0 at row 4", "accepted: -1.1 to 1.1"]),  # per cent
+        ("p_cl1_bar", -1.6, ["-1.6 bar at row 4", "(>= -1 bar;", "accepted: >= -1.5 bar"]),
+        ("p_line_bar", -20.0, ["-20.0 bar at row 4", "accepted: >= -1.5 bar"]),
+    ],
+)
+def test_value_beyond_physical_range_and_margin_is_refused(
+    form: str, column: str, value: float, needles: list[str], tmp_path: Path
+) -> None:
+    cols = with_any_cell(base_columns(), column, 3, value)
+    stem = write_run(tmp_path, form, cols)
+    refused(stem, f"run.{form}", f"column {column!r}", "time_s = 0.003 s", *needles)
+
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize(
+    ("column", "value"),
+    [
+        ("istroke", 1.1),  # 1 + the margin, 5 % of the span 2: the last value accepted
+        ("istroke", -1.1),
+        ("istroke", 1.04),  # within the margin
+        ("u_stroke", -1.08),
+        ("istroke_cmd", 1.1),
+        ("p_cl1_bar", -1.5),  # -1 bar (vacuum) - 0.5 bar margin: the last value accepted
+        ("p_cl1_bar", -0.24),  # the lowest clutch pressure of the bench runs
+        ("p_cl1_bar", 1.0e4),  # no upper bound on a pressure
+        ("p_hsu_bar", -1.0e4),  # a pressure difference: no bound
+        ("tq_out_nm", -1.0e6),  # torques and speeds: no physical bound
+        ("w_in_rpm", -1.0e6),
+    ],
+)
+def test_value_within_physical_range_or_margin_is_accepted(
+    form: str, column: str, value: float, tmp_path: Path
+) -> None:
+    spec = {c.column: c for c in CHANNELS}[column]
+    run = load_run(write_run(tmp_path, form, with_any_cell(base_columns(), column, 3, value)))
+    assert run[spec.si_name][3] == value * spec.factor
+
+
+def test_channel_table_states_every_range_and_its_reason() -> None:
+    by_col = {c.column: c for c in CHANNELS}
+    for c in CHANNELS:
+        assert c.limits, c.column
+        assert c.sensor_margin >= 0.0
+    for name in ("istroke", "u_stroke", "istroke_cmd"):  # -1..1 +- 5 % of 2 (see above)
+        c = by_col[name]
+        assert (c.physical_min, c.physical_max, c.sensor_margin) == (-1.0, 1.0, 0.1)
+        assert (c.accepted_min, c.accepted_max) == (-1.1, 1.1)
+    for name in ("p_cl1_bar", "p_cl2_bar", "p_cl3_bar", "p_cl4_bar", "p_for_bar", "p_rev_bar"):
+        c = by_col[name]  # vacuum, -1 bar gauge, - 0.5 bar margin (see above)
+        assert (c.accepted_min, c.accepted_max) == (-1.5, None)
+    assert by_col["p_line_bar"].accepted_min == -1.5
+    for name in ("p_hsu_bar", "tq_out_nm", "tq_in_nm", "tq_load_nm", "w_in_rpm", "w_out_rpm"):
+        c = by_col[name]
+        assert c.accepted_min is None and c.accepted_max is None
+        assert c.limits.startswith("no physical bound")
+    for c in CHANNELS:
+        if c.valve:  # on/off commands: 0 or 1, no margin
+            assert (c.accepted_min, c.accepted_max) == (0.0, 1.0)
+
+
+def test_in_memory_run_beyond_physical_range_is_refused_in_si() -> None:
+    t = np.round(np.arange(N_ROWS) * 0.001, 3)
+    desc = RunDescription(experiment="x", sample_rate_hz=1000.0)
+    stroke = np.full(N_ROWS, 0.5)
+    stroke[3] = 5.0
+    with pytest.raises(InputError) as info:
+        MeasuredRun(name="x", description=desc, channels={"time_s": t, "istroke": stroke})
+    msg = str(info.value)
+    for needle in ("'istroke'", "5.0 at row 4", "time_s = 0.003 s", "accepted: -1.1 to 1.1"):
+        assert needle in msg, msg
+    p = np.full(N_ROWS, 1.0e5)
+    p[3] = -2.0e5  # -2 bar: below vacuum by more than the margin; shown in Pa (SI)
+    with pytest.raises(InputError) as info:
+        MeasuredRun(name="x", description=desc, channels={"time_s": t, "p_cl1_pa": p})
+    msg = str(info.value)
+    for needle in ("'p_cl1_pa'", "-200000.0 Pa at row 4", "accepted: >= -150000 Pa"):
+        assert needle in msg, msg
+
+
 @pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize(
     ("old", "new"),
@@ -637,7 +770,9 @@ bad_suffixes = st.sampled_from(
 SETTINGS = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
-def assert_refused(form: str, cols: Columns, doc: Any, file_needle: str, key: str) -> None:
+def assert_refused(
+    form: str, cols: Columns, doc: Any, file_needle: str, key: str, *more: str
+) -> None:
     with tempfile.TemporaryDirectory() as d:
         stem = write_run(Path(d), form, cols, doc)
         with warnings.catch_warnings():
@@ -650,6 +785,8 @@ def assert_refused(form: str, cols: Columns, doc: Any, file_needle: str, key: st
                 raise AssertionError(f"accepted a corrupt {form} run: {key}")
     assert file_needle in msg, msg
     assert key in msg, msg
+    for needle in more:
+        assert needle in msg, msg
 
 
 @SETTINGS
@@ -703,6 +840,33 @@ def test_property_nan_inf(form: str, col: str, row: int, value: float) -> None:
 )
 def test_property_bad_valve(form: str, col: str, row: int, value: float) -> None:
     assert_refused(form, with_cell(base_columns(), col, row, value), None, f"run.{form}", col)
+
+
+BY_COLUMN = {c.column: c for c in CHANNELS}
+# Columns of base_columns() with a physical range (u_stroke, istroke, p_cl1_bar); not the valves.
+BOUNDED = [n for n in KNOWN if BY_COLUMN[n].accepted_min is not None and not BY_COLUMN[n].valve]
+
+
+@SETTINGS
+@given(
+    form=forms,
+    col=st.sampled_from(BOUNDED),
+    row=rows,
+    above=st.booleans(),
+    beyond=st.floats(min_value=1e-6, max_value=1e6, allow_nan=False),
+)
+def test_property_beyond_physical_range(
+    form: str, col: str, row: int, above: bool, beyond: float
+) -> None:
+    spec = BY_COLUMN[col]
+    lo, hi = spec.accepted_min, spec.accepted_max
+    assert lo is not None
+    value = hi + beyond if above and hi is not None else lo - beyond
+    assume(value != lo and value != hi)  # an offset lost in rounding lands on the bound
+    unit = "" if spec.file_unit == "1" else f" {spec.file_unit}"
+    cols = with_cell(base_columns(), col, row, value)
+    key = f"column {col!r}: {value!r}{unit} at row {row + 1}"
+    assert_refused(form, cols, None, f"run.{form}", key, f"time_s = {cols['time_s'][row]!r} s")
 
 
 @SETTINGS
@@ -797,6 +961,19 @@ def test_property_bad_initial(form: str, item: tuple[str, Any]) -> None:
 finite_file_values = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, width=64)
 
 
+def accepted_values(spec: ChannelSpec) -> st.SearchStrategy[float]:
+    """Finite file values the channel accepts: +-1e6, clipped to its physical range + margin."""
+    lo, hi = spec.accepted_min, spec.accepted_max
+    if lo is None and hi is None:
+        return finite_file_values
+    return st.floats(
+        min_value=-1e6 if lo is None else lo,
+        max_value=1e6 if hi is None else hi,
+        allow_nan=False,
+        width=64,
+    )
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     data=st.data(),
@@ -817,7 +994,7 @@ def test_property_loaded_runs_round_trip_exactly(
     by_col = {c.column: c for c in CHANNELS}
     cols: Columns = {"time_s": [round(k * 0.001, 3) for k in range(n)]}
     for c in sorted(present, key=[s.column for s in CHANNELS].index):
-        values = st.sampled_from([0, 1]) if by_col[c].valve else finite_file_values
+        values = st.sampled_from([0, 1]) if by_col[c].valve else accepted_values(by_col[c])
         cols[c] = data.draw(st.lists(values, min_size=n, max_size=n))
     doc = dict(BASE_DOC, rig={"line_pressure_bar": line_bar, "input_speed_rpm": speed_rpm})
     with tempfile.TemporaryDirectory() as d:

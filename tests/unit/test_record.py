@@ -1,4 +1,4 @@
-"""Rerun recordings (hmt_mj.io.recording): round trip through a real .rrd file, read back chunk by chunk.
+"""Rerun recordings (hmt_mj.io.recording): round trip through a real .rrd file, chunk by chunk.
 
 These tests write files and read them back with ``rr.chunk.RrdReader``; they run with
 ``RERUN_STRICT=1`` and fail, rather than pass vacuously, when ``RERUN=off`` disables Rerun.
@@ -236,8 +236,8 @@ def test_rerun_off_records_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPat
 
 def test_screenshot_without_xvfb(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     out = record.record_run(_result(10), tmp_path / "s.rrd")
-    real = record.shutil.which
-    monkeypatch.setattr(record.shutil, "which",
+    real = viewer.shutil.which
+    monkeypatch.setattr(viewer.shutil, "which",
                         lambda name: None if name == "xvfb-run" else real(name))
     with pytest.raises(viewer.ViewerError, match="xvfb-run"):
         viewer.screenshot(out, tmp_path / "s.png")

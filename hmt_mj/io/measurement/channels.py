@@ -137,11 +137,13 @@ _NORMALISED = {
 _GAUGE = {"physical_min": VACUUM_GAUGE_BAR, "sensor_margin": PRESSURE_SENSOR_MARGIN_BAR}
 _VALVE = {"physical_min": 0.0, "physical_max": 1.0}
 
-_STROKE_WHY = "normalised to -1..1 by MEASUREMENT_FORMAT.md (the swash plate's end stops)"
-_GAUGE_WHY = "gauge pressure: cannot be below absolute vacuum, about -1 bar; no upper bound"
+_STROKE_WHY = "normalised by MEASUREMENT_FORMAT.md; -1 and 1 are the swash plate's end stops"
+_STROKE_CMD_WHY = "a stroke reference, normalised like the stroke (MEASUREMENT_FORMAT.md)"
+_VALVE_CMD_WHY = "normalised by MEASUREMENT_FORMAT.md; -1 and 1 are the valve fully open"
+_GAUGE_WHY = "a gauge pressure cannot be below absolute vacuum; no upper bound"
 _VALVE_WHY = "on/off command: exactly 0 or 1 (the valve check)"
-_NO_BOUND_SPEED = "no physical bound: a shaft turns either way, at any speed"
-_NO_BOUND_TORQUE = "no physical bound: a torque of either sign, of any size"
+_NO_BOUND_SPEED = "no physical bound: either sign; the top speed is the machine's, not physics'"
+_NO_BOUND_TORQUE = "no physical bound: either sign; the largest is the machine's rating"
 
 
 def _spec(
@@ -198,11 +200,11 @@ CHANNELS: tuple[ChannelSpec, ...] = (
     ),
     _spec(
         "u_stroke", "", "input", "swash-plate valve command, normalised to -1..1",
-        _STROKE_WHY, **_NORMALISED,
+        _VALVE_CMD_WHY, **_NORMALISED,
     ),
     _spec(
         "istroke_cmd", "", "input", "stroke reference given to the stroke controller",
-        _STROKE_WHY, **_NORMALISED,
+        _STROKE_CMD_WHY, **_NORMALISED,
     ),
     _valve("cmd_cl1", "on/off valve command of range clutch CL1"),
     _valve("cmd_cl2", "on/off valve command of range clutch CL2"),

@@ -119,8 +119,8 @@ def _check_range(
     margin = f"{spec.sensor_margin * f:g}{u}"
     raise InputError(
         f"{label}: column {shown!r}: {_fmt(a[i])}{u} at {at(i)} is outside what the channel can "
-        f"physically be, {physical} ({spec.limits}), by more than the sensor margin of "
-        f"{margin} (accepted: {_range_text(lo, hi, unit)})"
+        f"physically be ({physical}; {spec.limits}) by more than the sensor margin of "
+        f"{margin}; accepted: {_range_text(lo, hi, unit)}"
     )
 
 

@@ -1,7 +1,8 @@
 """Shared helper: replace the rigid HMT output → vehicle coupling by a tendon spring.
 
-Used by :mod:`hmt_mj.plant.effects.driveline_compliance` and :mod:`hmt_mj.plant.effects.gear_backlash`
-(the module name starts with ``_``, so it is not an effect of its own).
+Used by :mod:`hmt_mj.plant.effects.driveline_compliance` and
+:mod:`hmt_mj.plant.effects.gear_backlash` (the module name starts with ``_``, so it is not an effect
+of its own).
 
 The nominal model holds ``q_vehicle = q_hmt_out`` with the joint equality ``gear_vehicle``.
 The compliant coupling is the fixed tendon
@@ -11,13 +12,13 @@ The compliant coupling is the fixed tendon
 with stiffness k and damping c: its force on the vehicle is ``−k·(L − L0) − c·dL/dt`` and the
 HMT output gets the reaction.
 
-Why the equality is switched off at run time instead of deleted from the spec: the loop's
-initial steady state (:func:`hmt_mj.sim.loop._steady_state`) solves the HSU pressure and input torque
-so that input and vehicle do not accelerate; with an untwisted spring the vehicle's
-acceleration would not depend on either and the solve would be singular. So the spec keeps
-``gear_vehicle`` (a rigid model for the steady-state solve), and :meth:`SpringCoupling.attach`
-pre-twists the spring to carry exactly the torque the equality carried, then deactivates the
-equality (``data.eq_active``): the run starts in steady state on the compliant coupling.
+Why the equality is switched off at run time instead of deleted from the spec: the loop's initial
+steady state (:func:`hmt_mj.sim.loop._steady_state`) solves the HSU pressure and input torque so
+that input and vehicle do not accelerate; with an untwisted spring the vehicle's acceleration would
+not depend on either and the solve would be singular. So the spec keeps ``gear_vehicle`` (a rigid
+model for the steady-state solve), and :meth:`SpringCoupling.attach` pre-twists the spring to carry
+exactly the torque the equality carried, then deactivates the equality (``data.eq_active``): the run
+starts in steady state on the compliant coupling.
 """
 
 from __future__ import annotations

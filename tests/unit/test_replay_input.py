@@ -1,0 +1,58 @@
+"""A run too short for a replay is refused, naming the minimum (hmt_mj.diagnosis.replay)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hmt_mj.cli.main import main
+from hmt_mj.diagnosis.replay import MIN_REPLAY_SAMPLES, replay, smooth_speed
+from hmt_mj.errors import InputError
+from hmt_mj.io.measurement import MeasuredRun, RunDescription, save_run
+from hmt_mj.units import RPM_TO_RAD_S
+
+RATE_HZ = 1000.0  # the bench's sampling rate (shared/bench/*.json: sample_rate_hz)
+
+
+def short_run(n: int) -> MeasuredRun:
+    """A valid run of ``n`` samples with the set points a replay needs (w_in, tq_load)."""
+    t = np.round(np.arange(n) / RATE_HZ, 6)
+    return MeasuredRun(
+        name=f"short{n}",
+        description=RunDescription(experiment="short", sample_rate_hz=RATE_HZ),
+        channels={
+            "time_s": t,
+            "w_in_rad_s": np.full(n, 1600.0 * RPM_TO_RAD_S),  # the bench's nominal input speed
+            "tq_load_nm": np.full(n, 100.0),
+            "u_stroke": np.full(n, -0.74),
+        },
+    )
+
+
+def test_minimum_is_where_smooth_speed_starts_filtering() -> None:
+    # The reason for MIN_REPLAY_SAMPLES (its docstring): below it the input speed is not filtered.
+    rng = np.random.default_rng(0)
+    for n, filtered in ((MIN_REPLAY_SAMPLES - 1, False), (MIN_REPLAY_SAMPLES, True)):
+        w = 167.6 + 0.05 * rng.standard_normal(n)  # ~1600 r/min, 0.05 rad/s (~0.5 r/min) noise
+        assert (not np.array_equal(smooth_speed(w, RATE_HZ), w)) is filtered, n
+
+
+# 3: the corrupted bench file of the issue; MIN_REPLAY_SAMPLES - 1: the longest refused.
+@pytest.mark.parametrize("n", [3, MIN_REPLAY_SAMPLES - 1])
+def test_short_run_is_refused_naming_the_minimum(n: int) -> None:
+    with pytest.raises(InputError) as info:
+        replay(short_run(n))
+    msg = str(info.value)
+    for needle in (f"'short{n}'", f"{n} samples", "too short", "MIN_REPLAY_SAMPLES = 16"):
+        assert needle in msg, msg  # 16: MIN_REPLAY_SAMPLES, smooth_speed's threshold (above)
+
+
+def test_cli_replay_of_a_3_sample_file_fails_naming_the_minimum(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _json, data = save_run(short_run(3), tmp_path / "short3", "csv")  # 3: the issue's file
+    assert main(["replay", str(data)]) == 2  # 2: hmt-mj's exit status for an HmtError
+    err = capsys.readouterr().err
+    assert "short3" in err and "3 samples" in err and "MIN_REPLAY_SAMPLES = 16" in err, err
