@@ -18,8 +18,8 @@ import time
 
 import mujoco
 import numpy as np
-from hmt_mj.controllers.stroke import StrokeTracking
 
+from hmt_mj.controllers.stroke import StrokeTracking
 from hmt_mj.experiments.scenarios import launch_run, stroke_control
 from hmt_mj.params import Params
 from hmt_mj.plant.model import build_model

@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from hmt_mj.sweep import core as sweep
+from hmt_mj import sweep
 
 TARGET_SPEEDUP = 1.8
 TARGET_OVERHEAD = 0.05

@@ -29,7 +29,6 @@ import math
 from dataclasses import dataclass
 
 from hmt_mj.controllers.stroke import StrokeControl
-
 from hmt_mj.interface import Command, Observation
 from hmt_mj.params import Params
 from hmt_mj.physics.kinematics import (

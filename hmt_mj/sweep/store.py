@@ -6,8 +6,8 @@ Columns: ``run_id`` (int64), every parameter path (float64, int64, bool or strin
 mixing strings and numbers, such as ``scenario.delay = ["none", 0.1]``, is a string column),
 every metric (float64; a missing metric fails the run), ``wall_time_s`` (the run function's
 wall time in the worker, s), ``status`` (``"ok"``/``"error"``) and ``error`` (``"Type:
-message"``, empty when ok). The Parquet schema metadata ``hmt_mj.sweep.core`` (:data:`META_KEY`)
-holds the spec, its hash and the column roles. Apart from ``wall_time_s`` the table is a
+message"``, empty when ok). The Parquet schema metadata ``hmt_mj.sweep`` (:data:`META_KEY`) holds
+the spec, its hash and the column roles. Apart from ``wall_time_s`` the table is a
 function of the spec alone.
 
 Resume
@@ -48,9 +48,9 @@ __all__ = [
     "write_table",
 ]
 
-META_KEY = b"hmt_mj.sweep.core"
-"""Parquet schema-metadata key of the sweep's description (JSON). Kept as first written: tables
-written before the sweep package was split carry it."""
+META_KEY = b"hmt_mj.sweep"
+"""Parquet schema-metadata key of the sweep's description (JSON). Part of the table format: the
+tables written so far carry it, whatever the module layout."""
 
 
 def table_schema(spec: SweepSpec) -> Any:
@@ -118,7 +118,7 @@ def table_meta(table: Any) -> dict[str, Any]:
     """The sweep description stored in a table's schema metadata."""
     raw = (table.schema.metadata or {}).get(META_KEY)
     if raw is None:
-        raise InputError("the table has no hmt_mj.sweep.core metadata: not written by hmt-mj sweep")
+        raise InputError("the table has no hmt_mj.sweep metadata: not written by hmt-mj sweep")
     return json.loads(raw)
 
 

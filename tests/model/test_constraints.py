@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hmt_mj.controllers.stroke import OpenLoopStroke
 
+from hmt_mj.controllers.stroke import OpenLoopStroke
 from hmt_mj.experiments.scenarios import SCENARIOS
 from hmt_mj.params import Params
 from hmt_mj.plant.model import build_model

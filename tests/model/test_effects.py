@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hmt_mj.controllers.stroke import OpenLoopStroke
 from scipy.signal import lfilter
 
+from hmt_mj.controllers.stroke import OpenLoopStroke
 from hmt_mj.errors import InputError
 from hmt_mj.experiments.scenarios import run_subshift
 from hmt_mj.params import Params, load_params

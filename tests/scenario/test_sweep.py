@@ -1,4 +1,4 @@
-"""Issue 7: headless batch sweeps (hmt_mj.sweep.core), local and on Dask, and the two examples.
+"""Issue 7: headless batch sweeps (hmt_mj.sweep), local and on Dask, and the two examples.
 
 Numbers found when this was written (defaults, 1→2 sub-shift, "no interruption" = the output
 torque stays >= 80 % of the load, ``1→2 min_torque_ratio >= 0.8``):
@@ -15,16 +15,23 @@ torque stays >= 80 % of the load, ``1→2 min_torque_ratio >= 0.8``):
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
+import os
 import tomllib
 from pathlib import Path
 
 import pytest
 
+from hmt_mj import sweep
+from hmt_mj.cli import sweep as sweep_cli
+from hmt_mj.controllers.shift import ShiftTiming
 from hmt_mj.errors import InputError
+from hmt_mj.experiments.scenarios import run_subshift, shift_summary
+from hmt_mj.params import Params
 from hmt_mj.physics.timing import torque_balance_delay
-from hmt_mj.sweep import core as sweep
+from hmt_mj.sweep import runner
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -153,9 +160,6 @@ def test_relative_distribution_is_plus_minus_spread(tmp_path):
 
 
 def test_subshift_metric_names_match_shift_summary():
-    from hmt_mj.experiments.scenarios import run_subshift, shift_summary
-    from hmt_mj.params import Params
-
     keys = set(shift_summary(run_subshift(Params(), load_nm=100.0))) - {"wall_time_s"}
     assert keys | {"balance_delay_s"} == set(sweep.SUBSHIFT_METRICS)
 
@@ -245,26 +249,57 @@ def test_cli_sweep_json(tmp_path, capsys):
     spec = tmp_path / "cli.toml"
     spec.write_text(BASE + "[grid]\nscenario.load_nm = [150.0]\n", encoding="utf-8")
     ap = argparse.ArgumentParser()
-    sweep.add_parser(ap.add_subparsers())
+    sweep_cli.add_parser(ap.add_subparsers())
     args = ap.parse_args(["sweep", str(spec), "--out", str(tmp_path / "cli.parquet"),
                           "--workers", "1", "--json"])
-    assert sweep.cmd_sweep(args) == 0
+    assert sweep_cli.cmd_sweep(args) == 0
     rep = json.loads(capsys.readouterr().out)["report"]
     assert rep["complete"] and rep["n_ok"] == 1
     bad = ap.parse_args(["sweep", str(spec), "--out", str(tmp_path / "x.csv")])
     with pytest.raises(InputError, match="--out"):
-        sweep.cmd_sweep(bad)
+        sweep_cli.cmd_sweep(bad)
 
 
-def test_progress_line_has_eta():
-    import io
-
-    buf = io.StringIO()
-    bar = sweep.Progress(10, stream=buf)
-    for _ in range(5):
-        bar.update()
+def test_progress_line_has_eta_and_failures():
+    buf = io.StringIO()  # not a terminal: a line at each tenth of the work, no redraws
+    bar = sweep.SweepProgress(10, resumed=2, stream=buf, label="small")
+    for i in range(5):
+        bar.run_done(error=i == 0)
     bar.close()
-    assert "5/10" in buf.getvalue() and "ETA" in buf.getvalue()
+    lines = buf.getvalue().splitlines()
+    assert "\r" not in buf.getvalue() and len(lines) == 6, lines  # 0/10 .. 5/10
+    assert lines[-1].startswith("small") and "5/10" in lines[-1] and "ETA" in lines[-1]
+    assert "1 failed" in lines[-1] and "2 resumed" in lines[-1]
+    quiet = io.StringIO()
+    bar = sweep.SweepProgress(10, stream=quiet, enabled=False)
+    bar.run_done()
+    bar.close()
+    assert quiet.getvalue() == ""
+
+
+def test_report_prints_everything_through_its_printer(tmp_path, capsys):
+    """The summary, the analysis tables included, goes to the printer it is given, not stdout.
+
+    (The tables used to go through the command line's print_table, straight to stdout.)
+    """
+    s = _spec(BASE + "[grid]\nscenario.load_nm = [150.0, 300.0]\n", tmp_path)
+    rep = sweep.SweepReport(path=tmp_path / "t.parquet", n_runs=2, n_ran=2, n_resumed=0, n_ok=2,
+                            n_error=0, wall_s=1.0, run_time_s=1.5, executor="local", workers=1,
+                            complete=True)
+    analyses = [{"name": "interruptions", "kind": "share",
+                 "definition": "share of ok runs with 1→2 min_torque_ratio < 0.8",
+                 "rows": [{"scenario.load_nm": 150.0, "n": 1, "share": 0.0},
+                          {"scenario.load_nm": 300.0, "n": 1, "share": 1.0}],
+                 "plot": "share.png"}]
+    lines: list[str] = []
+    sweep_cli.print_report(s, rep, analyses, printer=lines.append)
+    assert capsys.readouterr().out == ""
+    assert len(lines) == 2 + 5 + 1, lines  # report, table (title, head, rule, 2 rows), plot
+    assert lines[1] == f"table: {tmp_path / 't.parquet'}"
+    assert lines[2] == "interruptions: share of ok runs with 1→2 min_torque_ratio < 0.8"
+    assert lines[3].split() == ["scenario.load_nm", "n", "share"]
+    assert lines[5].split() == ["150.00", "1", "0"] and lines[6].split() == ["300.00", "1", "1"]
+    assert lines[-1] == "plot: share.png"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -273,10 +308,6 @@ def test_progress_line_has_eta():
 
 @pytest.mark.slow
 def test_example_delay_vs_load_matches_torque_balance(tmp_path):
-    from hmt_mj.controllers.shift import ShiftTiming
-
-    from hmt_mj.params import Params
-
     spec = sweep.load_spec(EXAMPLES / "delay-vs-load.toml")
     assert spec.n_runs == 310
     rep = sweep.run_sweep(spec, tmp_path / "dvl.parquet", workers=2, progress=False)
@@ -316,8 +347,6 @@ def test_example_monte_carlo_delay_lowers_interruption_share(tmp_path):
 
 
 def test_a_second_sweep_on_the_same_table_is_refused(tmp_path):
-    import os
-
     s = _spec(BASE + "[grid]\nscenario.load_nm = [150.0]\n", tmp_path)
     out = tmp_path / "locked.parquet"
     lock = out.with_name(out.name + ".lock")
@@ -330,11 +359,8 @@ def test_a_second_sweep_on_the_same_table_is_refused(tmp_path):
 
 
 def test_nominal_tcu_path_is_run_subshift_when_the_rig_is_nominal():
-    from hmt_mj.experiments.scenarios import run_subshift, shift_summary
-    from hmt_mj.params import Params
-
     p = Params()
-    a = shift_summary(sweep._subshift(p, Params(), 300.0, "balance"))  # the TCU built apart
+    a = shift_summary(runner._subshift(p, Params(), 300.0, "balance"))  # the TCU built apart
     b = shift_summary(run_subshift(p, load_nm=300.0, delay="balance"))
     a.pop("wall_time_s"), b.pop("wall_time_s")
     assert a == b
