@@ -18,6 +18,7 @@ import os
 import uuid
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from multiprocessing import forkserver
 from typing import Any
 
 from hmt_mj.errors import InputError
@@ -42,14 +43,36 @@ def _single_threaded_workers() -> None:
         os.environ.setdefault(var, "1")
 
 
+def _start_forkserver() -> None:
+    """Start the forkserver with the parent's import path, not the working directory.
+
+    Python 3.11's forkserver runs as ``python -c ...`` and ignores the parent's ``sys.path``
+    (``forkserver.main`` drops its ``sys_path`` argument), so its workers would import a
+    ``hmt_mj`` lying in the working directory (a source checkout, where the TCUs are the
+    top-level ``controllers/`` folder and ``hmt_mj.controllers`` does not exist) instead of
+    the installed one the parent runs. ``PYTHONSAFEPATH=1`` (Python >= 3.11) keeps the
+    working directory off the server's path; it is set only while the server starts.
+    """
+    old = os.environ.get("PYTHONSAFEPATH")
+    os.environ["PYTHONSAFEPATH"] = "1"
+    try:
+        forkserver.ensure_running()
+    finally:
+        if old is None:
+            del os.environ["PYTHONSAFEPATH"]
+        else:
+            os.environ["PYTHONSAFEPATH"] = old
+
+
 def _mp_context() -> Any:
     _single_threaded_workers()
     methods = mp.get_all_start_methods()
     if "forkserver" in methods:
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(list(FORKSERVER_PRELOAD))
+        _start_forkserver()
         return ctx
-    return mp.get_context("spawn")
+    return mp.get_context("spawn")  # spawned children take the parent's sys.path
 
 
 def iter_local(tasks: Sequence[RunTask], workers: int) -> Iterator[dict[str, Any]]:

@@ -13,8 +13,8 @@ import pytest
 from hmt_mj.controllers.stroke import OpenLoopStroke
 from hmt_mj.experiments.scenarios import SCENARIOS
 from hmt_mj.params import Params
-from hmt_mj.plant.model import build_model
-from hmt_mj.sim.loop import InitialState, simulate
+from hmt_mj.sim.loop import InitialState
+from hmt_mj.sim.rig import run_rig
 
 P = Params()
 
@@ -58,9 +58,8 @@ def test_locked_clutch_creep(ramp):
 
 def test_locked_clutch_creep_at_high_load():
     # 400 N·m at the output: the noslip pass keeps creep far below the bound
-    hm = build_model(P)
     tcu = OpenLoopStroke(lambda t: -0.70, [1, 0, 0, 0, 1, 0], 0.01)
-    r = simulate(hm, tcu, duration_s=1.0, initial=InitialState(range=1, direction=1,
+    r = run_rig(P, tcu, duration_s=1.0, initial=InitialState(range=1, direction=1,
                  istroke=-0.6), w_in_rad_s=167.55, tq_load_nm=400.0)
     assert np.max(np.abs(r["slip_cl1_rad_s"])) < 1e-4
 
@@ -69,9 +68,8 @@ def test_slipping_clutch_transmits_its_capacity():
     # a slipping clutch transmits exactly its capacity (N·μ·R·A·P), opposing the slip: start in
     # range 1 at the 1-2 point, then command CL2 while CL1 stays on with the stroke moved off
     # sync, so CL2 slips against CL1 (a tie-up limited by the capacities).
-    hm = build_model(P)
     tcu = OpenLoopStroke(lambda t: -0.3, [1, 1, 0, 0, 1, 0], 0.01)
-    r = simulate(hm, tcu, duration_s=0.8, initial=InitialState(range=1, direction=1,
+    r = run_rig(P, tcu, duration_s=0.8, initial=InitialState(range=1, direction=1,
                  istroke=-0.3), w_in_rad_s=167.55, tq_load_nm=100.0)
     n_slipping = 0
     for cl in ("cl1", "cl2"):

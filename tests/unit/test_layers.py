@@ -55,7 +55,12 @@ def _module_name(path: Path) -> str:
 
 
 def _sources() -> list[Path]:
-    files = sorted((ROOT / "hmt_mj").rglob("*.py")) + sorted((ROOT / "controllers").glob("*.py"))
+    # hmt_mj/controllers is a link to the top-level controllers/ (so that a source checkout
+    # imports like the installed package): read those files once, under controllers/
+    link = ROOT / "hmt_mj" / "controllers"
+    files = [f for f in sorted((ROOT / "hmt_mj").rglob("*.py"))
+             if not (link.is_symlink() and f.is_relative_to(link))]
+    files += sorted((ROOT / "controllers").glob("*.py"))
     return [f for f in files if "__pycache__" not in f.parts]
 
 
