@@ -91,24 +91,31 @@ def test_mujoco_warning_is_an_error():
         check_warnings(d)
 
 
-def test_unstable_run_raises():
+class Hold:
+    """Holds the stroke at -0.7 in range 1, forward, at 1 kHz."""
+
+    period_s = 0.001
+
+    def reset(self):
+        pass
+
+    def step(self, t, obs):
+        return Command(-0.7, [1, 0, 0, 0, 1, 0])
+
+
+def _unstable_run():
     # a 0.01 L HSU line at dt = 1 ms: the hydraulic spring is far too stiff for the step, MuJoCo
-    # resets the state and only warns; hmt-mj must raise instead of returning a result
+    # resets the state and only warns
     p = P.replace({"sim": {"dt_s": 1e-3, "plant_dt_s": 1e-3}, "hsu": {"line_volume_m3": 1e-8}})
+    simulate(build_model(p), Hold(), duration_s=2.0,
+             initial=InitialState(range=1, direction=1, istroke=-0.7),
+             w_in_rad_s=167.55, tq_load_nm=300.0)
 
-    class Hold:
-        period_s = 0.001
 
-        def reset(self):
-            pass
-
-        def step(self, t, obs):
-            return Command(-0.7, [1, 0, 0, 0, 1, 0])
-
+def test_unstable_run_raises():
+    # hmt-mj must raise instead of returning a result when MuJoCo reset the run
     with pytest.raises(SimulationError, match="BADQACC"):
-        simulate(build_model(p), Hold(), duration_s=2.0,
-                 initial=InitialState(range=1, direction=1, istroke=-0.7),
-                 w_in_rad_s=167.55, tq_load_nm=300.0)
+        _unstable_run()
 
 
 def test_garbage_collector_is_on_again_after_a_run_that_raised():
@@ -116,22 +123,9 @@ def test_garbage_collector_is_on_again_after_a_run_that_raised():
     # run that raised (a MuJoCo reset) left it off for the rest of the process.
     import gc
 
-    p = P.replace({"sim": {"dt_s": 1e-3, "plant_dt_s": 1e-3}, "hsu": {"line_volume_m3": 1e-8}})
-
-    class Hold:
-        period_s = 0.001
-
-        def reset(self):
-            pass
-
-        def step(self, t, obs):
-            return Command(-0.7, [1, 0, 0, 0, 1, 0])
-
     assert gc.isenabled()
     with pytest.raises(SimulationError):
-        simulate(build_model(p), Hold(), duration_s=2.0,
-                 initial=InitialState(range=1, direction=1, istroke=-0.7),
-                 w_in_rad_s=167.55, tq_load_nm=300.0)
+        _unstable_run()
     assert gc.isenabled(), "the garbage collector was left off by a run that raised"
 
 
