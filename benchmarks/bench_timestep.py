@@ -1,0 +1,515 @@
+"""Time-step convergence study (issue 13, part 1): what changes when ``[sim] dt_s`` grows.
+
+    python benchmarks/bench_timestep.py [--out benchmarks/results/timestep.json] [--quick]
+
+For each physics timestep dt in (1e-4, 2e-4, 2.5e-4, 5e-4, 1e-3) s (1 ms, the plant and
+controller period, must be a whole multiple of dt) and a finer check point 5e-5 s, it measures
+
+* every shift-quality metric of ``launch-15kph``, ``subshift-12-nodelay``,
+  ``subshift-12-100nm``, ``subshift-12-300nm`` and ``downshift-321``
+  (``hmt-mj run NAME --params F --json --no-record``), and its change against dt = 1e-4;
+* the replay residuals (``hmt-mj replay RUN --params F --json``) of the bench runs
+  ``../shared/bench/subshift-12-*`` and ``launch-15kph``;
+* the constraint errors as ``tests/model/test_constraints.py`` measures them on the
+  ``range1-ramp`` run (gear ratios, Willis residuals, locked-clutch creep; the high-load creep
+  run and the slipping-clutch capacity check), and the criterion of
+  ``tests/model/test_timestep.py`` (range1-ramp at dt and dt/2, max change of output speed and
+  torque relative to their peak);
+* the CoupledClutches peer error at 1e-5 … 1e-3 s (the peer builds its own model; its timestep
+  is an argument of ``run_coupled_clutches``, not of the parameter set, and ``hmt-mj run
+  coupled-clutches`` always runs at 1e-5 s);
+* wall time of every run and the bare ``mj_step`` cost of the exported MJCF.
+
+Everything that a user can run goes through the command line (``python -m hmt_mj.cli``), so
+this script does not depend on internal module paths. Three checks have no command: the
+high-load creep run, the slipping-clutch run and the peer at a chosen dt; they import
+``hmt_mj``/``controllers`` in :func:`internal_checks` (keep the imports there when modules move).
+
+Prints the tables and writes everything as one JSON file (the table of ``docs/timestep.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("HMT_MJ_SHARED", ROOT.parent / "shared"))
+BENCH = SHARED / "bench"
+PEERS = SHARED / "peers" / "coupled-clutches"
+
+DTS = (1e-4, 2e-4, 2.5e-4, 5e-4, 1e-3)
+"""The candidate timesteps, s (1 ms must be a whole multiple)."""
+REF_DT = 1e-4
+FINE_DT = 5e-5
+"""A finer point, to see how far the 1e-4 reference itself is from convergence."""
+PEER_DTS = (1e-5, 1e-4, 2e-4, 2.5e-4, 5e-4, 1e-3)
+
+SHIFT_SCENARIOS = ("launch-15kph", "subshift-12-nodelay", "subshift-12-100nm",
+                   "subshift-12-300nm", "downshift-321")
+REPLAY_RUNS = ("subshift-12-nodelay", "subshift-12-100nm", "subshift-12-300nm", "launch-15kph")
+
+SHIFT_TOL = 0.005
+"""Issue 13: every shift metric within 0.5 % of the dt = 1e-4 reference."""
+
+# Bounds of the existing tests (tests/model/test_constraints.py, test_timestep.py,
+# test_peer_coupled_clutches.py); the study checks each at every dt.
+BOUNDS = {
+    "gear_ratio_rel": 1e-6,
+    "willis_rel": 1e-6,
+    "creep_ramp_rad_s": 1e-4,
+    "creep_400nm_rad_s": 1e-4,
+    "slip_capacity_rel": 1e-6,
+    "halving_rel": 0.005,
+}
+PEER_BOUNDS = {"max_outside_events": 1e-4, "max_error": 3e-4, "rms_error": 2e-5,
+               "max_event_time_error": 5e-4, "max_locked_creep": 1e-5}
+
+# How each shift metric is compared (the key after the "1→2 " prefix).
+PLANT_PERIOD_S = 1e-3
+QUANTISED = {"t_cmd_s", "off_delay_s", "shift_duration_s", "t_kiss_s"}
+"""Event times: sample times of the 1 ms record (t_cmd on the TCU's 10 ms grid, off_delay the
+difference of two valve edges). They can only move by whole plant periods; compared in periods."""
+DISCRETE = {"n_shifts", "final_range"}
+"""Counts: must be equal."""
+INPUTS = {"load_nm"}
+"""The dynamometer set point averaged over the shift window: an input, not a result."""
+NEAR_ZERO = {
+    # metric: (|reference| below which it counts as near zero, absolute tolerance), its unit
+    "interruption_time_s": (5e-4, 5e-4),      # 0 = no interruption; tol half a 1 ms sample
+    "torque_min_nm": (5.0, 0.5),              # an interrupted shift (5 % / 0.5 % of 100 N·m)
+    "min_torque_ratio": (0.05, 0.005),        # the same, as a fraction of the load
+    "stroke_error_at_command": (1e-3, 5e-5),  # fraction of full stroke
+    "oncoming_slip_at_engagement_rad_s": (0.05, 5e-3),  # rad/s; ~0 for a synchronous kiss
+    "slip_energy_on_j": (1e-3, 1e-4),         # J; ~0 when the on-coming clutch kisses in sync
+}
+"""Metrics that are zero or nearly zero in some runs (no interruption; a synchronous kiss; an
+interrupted shift's torque floor). Where |reference| is below the first number the change is
+compared as an absolute change against the second (in the metric's unit); otherwise as a
+relative change against 0.5 %. A relative change of a near-zero number says nothing about the
+shift (the on-coming slip energy of a synchronous kiss is 4e-6 J)."""
+NOT_METRICS = {"wall_time_s", "real_time_factor"}
+
+
+def py() -> list[str]:
+    return [sys.executable, "-m", "hmt_mj.cli"]
+
+
+def cli_json(args: list[str]) -> tuple[Any, float]:
+    """Run ``hmt-mj ARGS`` and return (its JSON output, wall s of the subprocess)."""
+    t0 = time.perf_counter()
+    cp = subprocess.run(py() + args, capture_output=True, text=True, cwd=ROOT, check=False)
+    wall = time.perf_counter() - t0
+    if cp.returncode != 0:
+        raise RuntimeError(f"hmt-mj {' '.join(args)}: exit {cp.returncode}: {cp.stderr.strip()}")
+    return json.loads(cp.stdout), wall
+
+
+def params_file(tmp: Path, dt: float) -> Path:
+    f = tmp / f"dt_{dt:g}.toml"
+    f.write_text(f"[sim]\ndt_s = {dt!r}\n", encoding="utf-8")
+    return f
+
+
+# ---------------------------------------------------------------------------------------------
+# measurements
+# ---------------------------------------------------------------------------------------------
+
+def shift_runs(tmp: Path, dts: list[float]) -> dict[str, Any]:
+    """{dt: {scenario: {"metrics": {label: {...}}, "wall_s": ..., "sim_wall_s": {...}}}}."""
+    out: dict[str, Any] = {}
+    for dt in dts:
+        f = params_file(tmp, dt)
+        out[repr(dt)] = {}
+        for sc in SHIFT_SCENARIOS:
+            d, wall = cli_json(["run", sc, "--params", str(f), "--json", "--no-record"])
+            out[repr(dt)][sc] = {
+                "metrics": d["metrics"], "wall_s": wall,
+                "sim_wall_s": {k: v.get("wall_time_s") for k, v in d["metrics"].items()}}
+            print(f"  dt {dt:g}  {sc:22s} {wall:6.2f} s", flush=True)
+    return out
+
+
+def replay_runs(tmp: Path, dts: list[float]) -> dict[str, Any]:
+    """{dt: {run: {"channels": {name: {rms, nrms, nccp, max}}, "wall_s": ...}}}."""
+    out: dict[str, Any] = {}
+    for dt in dts:
+        f = params_file(tmp, dt)
+        out[repr(dt)] = {}
+        for run in REPLAY_RUNS:
+            path = BENCH / f"{run}.csv"
+            d, wall = cli_json(["replay", str(path), "--params", str(f), "--json"])
+            ch = {c["channel"]: {k: c[k] for k in ("rms", "nrms", "nccp", "max")}
+                  for c in d["channels"]}
+            out[repr(dt)][run] = {"channels": ch, "wall_s": wall, "replay_wall_s": d.get("wall_s")}
+            print(f"  dt {dt:g}  replay {run:22s} {wall:6.2f} s", flush=True)
+    return out
+
+
+def _rel_err(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(a)))
+
+
+def ramp_runs(tmp: Path, dts: list[float]) -> dict[str, Any]:
+    """range1-ramp at each dt: the constraint errors of tests/model/test_constraints.py.
+
+    Returns {dt: {errors...}} and keeps the output speed and torque for the halving check.
+    """
+    g = cli_json(["params", "--json"])[0]["gears"]
+    gv = {k: v["value"] for k, v in g.items()}
+    gv["q"] = gv["z_s1"] * gv["z_p2"] / (gv["z_p1"] * gv["z_s2"])  # GearParams.q, PHYSICS.md §1.2
+    out: dict[str, Any] = {}
+    traces: dict[str, dict[str, np.ndarray]] = {}
+    for dt in dts:
+        f = params_file(tmp, dt)
+        od = tmp / f"ramp_{dt:g}"
+        d, wall = cli_json(["run", "range1-ramp", "--params", str(f), "--json", "--out", str(od)])
+        npz = d["files"]["range1-ramp"]["result"]
+        with np.load(npz, allow_pickle=False) as z:
+            r = {k: z[k] for k in z.files if not k.startswith("__")}
+        # test_gear_ratio_error
+        gear = {f"{a}/{b}": _rel_err(r[a], ratio * r[b]) for a, b, ratio in (
+            ("w_pump_rad_s", "w_in_rad_s", gv["i_ep"]), ("w_sun1_rad_s", "w_in_rad_s", 1.0),
+            ("w_ring_rad_s", "w_motor_rad_s", gv["i_mr"]),
+            ("w_odd_shaft_rad_s", "w_carrier_rad_s", 1.0),
+            ("w_even_shaft_rad_s", "w_sun2_rad_s", 1.0),
+            ("w_vehicle_rad_s", "w_out_rad_s", 1.0))}
+        # test_willis_residuals
+        ws, wr, wc, w2 = (r[k] for k in ("w_sun1_rad_s", "w_ring_rad_s", "w_carrier_rad_s",
+                                          "w_sun2_rad_s"))
+        r1 = (gv["z_s1"] * ws + gv["z_r"] * wr) / (gv["z_s1"] + gv["z_r"]) - wc
+        r2 = gv["q"] * ws + (1 - gv["q"]) * wc - w2
+        scale = np.max(np.abs(ws))
+        out[repr(dt)] = {
+            "gear_ratio_rel": gear, "gear_ratio_rel_max": max(gear.values()),
+            "willis_ring_rel": float(np.max(np.abs(r1)) / scale),
+            "willis_sun2_rel": float(np.max(np.abs(r2)) / scale),
+            # test_locked_clutch_creep
+            "creep_cl1_rad_s": float(np.max(np.abs(r["slip_cl1_rad_s"]))),
+            "creep_for_rad_s": float(np.max(np.abs(r["slip_for_rad_s"]))),
+            "wall_s": wall, "sim_wall_s": d["metrics"]["range1-ramp"].get("wall_time_s"),
+            "final_speed_kmh": d["metrics"]["range1-ramp"].get("final_speed_kmh"),
+        }
+        traces[repr(dt)] = {k: r[k] for k in ("w_out_rad_s", "tq_out_nm")}
+        print(f"  dt {dt:g}  range1-ramp {wall:6.2f} s", flush=True)
+    # test_timestep.py: a = run at dt, b = run at dt/2, max|a-b| / max|b| < 0.5 %
+    for dt in dts:
+        half = repr(dt / 2)
+        if half not in traces:
+            continue
+        a, b = traces[repr(dt)], traces[half]
+        out[repr(dt)]["halving"] = {
+            k: float(np.max(np.abs(a[k] - b[k])) / np.max(np.abs(b[k]))) for k in a}
+    return out
+
+
+def internal_checks(dts: list[float], peer_dts: list[float]) -> dict[str, Any]:
+    """The checks with no command: high-load creep, slipping capacity, peer at a chosen dt."""
+    from controllers.stroke import OpenLoopStroke  # noqa: PLC0415 - internal paths, see above
+    from hmt_mj.model import build_model  # noqa: PLC0415
+    from hmt_mj.params import Params  # noqa: PLC0415
+    from hmt_mj.peer import compare_with_reference, run_coupled_clutches  # noqa: PLC0415
+    from hmt_mj.sim import InitialState, simulate  # noqa: PLC0415
+
+    out: dict[str, Any] = {"creep_400nm": {}, "slip_capacity": {}, "peer": {}}
+    for dt in dts:
+        p = Params().replace({"sim": {"dt_s": dt}})
+        # test_locked_clutch_creep_at_high_load
+        tcu = OpenLoopStroke(lambda t: -0.70, [1, 0, 0, 0, 1, 0], 0.01)
+        r = simulate(build_model(p), tcu, duration_s=1.0, initial=InitialState(
+            range=1, direction=1, istroke=-0.6), w_in_rad_s=167.55, tq_load_nm=400.0)
+        out["creep_400nm"][repr(dt)] = float(np.max(np.abs(r["slip_cl1_rad_s"])))
+        # test_slipping_clutch_transmits_its_capacity
+        tcu = OpenLoopStroke(lambda t: -0.3, [1, 1, 0, 0, 1, 0], 0.01)
+        r = simulate(build_model(p), tcu, duration_s=0.8, initial=InitialState(
+            range=1, direction=1, istroke=-0.3), w_in_rad_s=167.55, tq_load_nm=100.0)
+        worst, n_slip, sign_ok = 0.0, 0, True
+        for cl in ("cl1", "cl2"):
+            slipping = (np.abs(r[f"slip_{cl}_rad_s"]) > 0.05) & (r[f"cap_{cl}_nm"] > 10.0)
+            n_slip += int(np.count_nonzero(slipping))
+            tq, cap = r[f"tq_{cl}_nm"][slipping], r[f"cap_{cl}_nm"][slipping]
+            if tq.size:
+                worst = max(worst, float(np.max(np.abs(np.abs(tq) - cap) / cap)))
+                sign_ok &= bool(np.all(tq * r[f"slip_{cl}_rad_s"][slipping] < 0))
+        out["slip_capacity"][repr(dt)] = {"rel": worst, "n_slipping": n_slip,
+                                          "opposes_slip": sign_ok}
+        print(f"  dt {dt:g}  creep 400 N·m / slipping capacity", flush=True)
+    csvs = {"SystemModeler": PEERS / "SystemModeler-5.0_ref.csv",
+            "MapleSim": PEERS / "MapleSim-2019_ref.csv"}
+    if all(c.exists() for c in csvs.values()):
+        for dt in peer_dts:
+            res = run_coupled_clutches(dt)
+            row: dict[str, Any] = {"wall_s": res.wall_time, "steps": res.steps,
+                                   "n_events": len(res.events),
+                                   "max_locked_creep": res.max_locked_creep}
+            for tool, path in csvs.items():
+                cmp = compare_with_reference(res, path)
+                row[tool] = {
+                    "max_outside_events": max(j.max_outside_events for j in cmp.joints),
+                    "max_error": max(j.max_error for j in cmp.joints),
+                    "rms_error": max(j.rms_error for j in cmp.joints),
+                    "max_event_time_error": cmp.max_event_time_error,
+                    "unmatched": len(cmp.unmatched)}
+            out["peer"][repr(dt)] = row
+            print(f"  peer dt {dt:g}  {res.wall_time:6.2f} s", flush=True)
+    return out
+
+
+def bare_step(tmp: Path, dts: list[float], n_steps: int = 50_000) -> dict[str, float]:
+    """Bare ``mj_step`` µs per step of the exported MJCF at each dt (range 1, loaded)."""
+    import mujoco  # noqa: PLC0415
+
+    out = {}
+    for dt in dts:
+        xml = tmp / f"mjcf_{dt:g}.xml"
+        subprocess.run(py() + ["export-mjcf", "--params", str(params_file(tmp, dt)), "--out",
+                               str(xml)], check=True, capture_output=True, cwd=ROOT)
+        m = mujoco.MjModel.from_xml_path(str(xml))
+        d = mujoco.MjData(m)
+        for name, cap in (("clutch_CL1", 1700.0), ("clutch_FOR", 1700.0)):
+            m.tendon_frictionloss[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TENDON, name)] = cap
+        d.ctrl[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "drive")] = 167.55
+        d.ctrl[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "dyno")] = 100.0
+        mujoco.mj_step(m, d, nstep=2000)
+        t0 = time.perf_counter()
+        mujoco.mj_step(m, d, nstep=n_steps)
+        out[repr(dt)] = 1e6 * (time.perf_counter() - t0) / n_steps
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# comparison
+# ---------------------------------------------------------------------------------------------
+
+def _kind(key: str, ref: float) -> str:
+    base = key.split(" ", 1)[1] if " " in key else key
+    if base in DISCRETE:
+        return "discrete"
+    if base in INPUTS:
+        return "input"
+    if base in QUANTISED:
+        return "quantised"
+    if base in NEAR_ZERO and abs(ref) < NEAR_ZERO[base][0]:
+        return "near_zero"
+    return "continuous"
+
+
+def compare_shifts(shifts: dict[str, Any], dts: list[float]) -> list[dict[str, Any]]:
+    """One row per (scenario, run label, metric): reference and change at every dt."""
+    ref = shifts[repr(REF_DT)]
+    rows = []
+    for sc, sref in ref.items():
+        for label, mref in sref["metrics"].items():
+            for key, v0 in mref.items():
+                if key in NOT_METRICS or not isinstance(v0, (int, float)) or v0 is None:
+                    continue
+                kind = _kind(key, v0)
+                base = key.split(" ", 1)[1] if " " in key else key
+                row: dict[str, Any] = {"scenario": sc, "run": label, "metric": key,
+                                       "kind": kind, "ref": v0, "values": {}, "change": {},
+                                       "unit_of_change": "", "pass": {}}
+                for dt in dts:
+                    v = shifts[repr(dt)][sc]["metrics"][label].get(key)
+                    row["values"][repr(dt)] = v
+                    if v is None or (isinstance(v, float) and math.isnan(v)):
+                        row["change"][repr(dt)], row["pass"][repr(dt)] = None, None
+                        continue
+                    if kind == "discrete":
+                        c, ok, unit = v - v0, v == v0, "count"
+                    elif kind == "input":
+                        c, ok, unit = v - v0, True, "abs (input)"
+                    elif kind == "quantised":
+                        c = round((v - v0) / PLANT_PERIOD_S)
+                        ok, unit = c == 0, "plant periods (1 ms)"
+                    elif kind == "near_zero":
+                        c, unit = abs(v - v0), f"abs (tol {NEAR_ZERO[base][1]:g})"
+                        ok = c <= NEAR_ZERO[base][1]
+                    else:
+                        c = abs(v - v0) / abs(v0) if v0 != 0 else (0.0 if v == 0 else math.inf)
+                        ok, unit = c <= SHIFT_TOL, "relative"
+                    row["change"][repr(dt)], row["pass"][repr(dt)] = c, bool(ok)
+                    row["unit_of_change"] = unit
+                rows.append(row)
+    return rows
+
+
+def compare_replays(rep: dict[str, Any], dts: list[float]) -> list[dict[str, Any]]:
+    """Per (run, channel): reference RMS residual and its relative change at every dt."""
+    ref = rep[repr(REF_DT)]
+    rows = []
+    for run, rr in ref.items():
+        for ch, c0 in rr["channels"].items():
+            row = {"run": run, "channel": ch, "rms_ref": c0["rms"], "nrms_ref": c0["nrms"],
+                   "rms_change": {}, "nrms_change_abs": {}}
+            for dt in dts:
+                c = rep[repr(dt)][run]["channels"][ch]
+                row["rms_change"][repr(dt)] = (abs(c["rms"] - c0["rms"]) / c0["rms"]
+                                               if c0["rms"] else None)
+                row["nrms_change_abs"][repr(dt)] = abs(c["nrms"] - c0["nrms"])
+            rows.append(row)
+    return rows
+
+
+def decide(cmp_rows: list[dict[str, Any]], ramp: dict[str, Any], internal: dict[str, Any],
+           dts: list[float]) -> dict[str, Any]:
+    """The largest dt that keeps every shift metric and every constraint bound."""
+    per_dt: dict[str, Any] = {}
+    for dt in dts:
+        k = repr(dt)
+        fails = [f"{r['scenario']}/{r['run']}/{r['metric']} ({r['kind']}, change "
+                 f"{r['change'][k]:.3g} {r['unit_of_change']})"
+                 for r in cmp_rows if r["pass"].get(k) is False]
+        rr = ramp[k]
+        checks = {
+            "gear_ratio_rel": rr["gear_ratio_rel_max"],
+            "willis_rel": max(rr["willis_ring_rel"], rr["willis_sun2_rel"]),
+            "creep_ramp_rad_s": max(rr["creep_cl1_rad_s"], rr["creep_for_rad_s"]),
+            "creep_400nm_rad_s": internal["creep_400nm"].get(k, math.nan),
+            "slip_capacity_rel": internal["slip_capacity"].get(k, {}).get("rel", math.nan),
+            "halving_rel": max(rr["halving"].values()) if "halving" in rr else math.nan,
+        }
+        bound_fails = [f"{n} = {v:.3g} > {BOUNDS[n]:g}" for n, v in checks.items()
+                       if not math.isnan(v) and v > BOUNDS[n]]
+        per_dt[k] = {"shift_failures": fails, "bound_values": checks,
+                     "bound_failures": bound_fails, "ok": not fails and not bound_fails}
+    ok = [dt for dt in dts if per_dt[repr(dt)]["ok"]]
+    # the largest dt such that it and every smaller candidate pass
+    best = REF_DT
+    for dt in sorted(dts):
+        if not per_dt[repr(dt)]["ok"]:
+            break
+        best = dt
+    return {"per_dt": per_dt, "passing": ok, "recommended_dt_s": best}
+
+
+# ---------------------------------------------------------------------------------------------
+# printing
+# ---------------------------------------------------------------------------------------------
+
+def _f(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "ok" if v else "FAIL"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.3g}"
+    return str(v)
+
+
+def print_tables(res: dict[str, Any]) -> None:
+    dts = [float(d) for d in res["dts"]]
+    hdr = "".join(f"{d:>11g}" for d in dts)
+    print("\nshift metrics: worst change per scenario and kind against dt = 1e-4")
+    print(f"{'scenario/run':38s}{'kind':12s}{hdr}")
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in res["shift_metrics"]:
+        groups.setdefault((f"{r['scenario']}/{r['run']}", r["kind"]), []).append(r)
+    for (name, kind), rows in groups.items():
+        if kind == "input":
+            continue
+        cells = []
+        for d in dts:
+            cs = [abs(r["change"][repr(d)]) for r in rows if r["change"].get(repr(d)) is not None]
+            cells.append(f"{max(cs):11.3g}" if cs else f"{'-':>11s}")
+        print(f"{name:38s}{kind:12s}{''.join(cells)}")
+    print("\nfailing shift metrics per dt")
+    for d in dts:
+        f = res["decision"]["per_dt"][repr(d)]["shift_failures"]
+        print(f"  {d:g}: {len(f)}" + "".join(f"\n     {x}" for x in f[:12]))
+    print("\nconstraint and test bounds")
+    names = list(BOUNDS)
+    print(f"{'check':22s}{'bound':>9s}{hdr}")
+    for n in names:
+        vals = [res["decision"]["per_dt"][repr(d)]["bound_values"][n] for d in dts]
+        print(f"{n:22s}{BOUNDS[n]:9.0e}" + "".join(f"{_f(v):>11s}" for v in vals))
+    print("\nreplay residuals: largest relative change of a channel's RMS (all channels)")
+    print(f"{'run':24s}{hdr}")
+    for run in REPLAY_RUNS:
+        rows = [r for r in res["replay"] if r["run"] == run]
+        print(f"{run:24s}" + "".join(
+            f"{max(r['rms_change'][repr(d)] or 0 for r in rows):11.3g}" for d in dts))
+    if res["internal"].get("peer"):
+        print("\nCoupledClutches peer (worst joint; SystemModeler / MapleSim)")
+        print(f"{'dt':>8s} {'outside ev':>21s} {'max':>21s} {'rms':>21s} {'event t':>9s} "
+              f"{'creep':>9s} {'wall s':>7s}")
+        for d, row in res["internal"]["peer"].items():
+            sm, ms = row["SystemModeler"], row["MapleSim"]
+            print(f"{float(d):8g} " + " ".join(
+                f"{sm[k]:10.3g}/{ms[k]:<10.3g}" for k in ("max_outside_events", "max_error",
+                                                          "rms_error"))
+                  + f" {max(sm['max_event_time_error'], ms['max_event_time_error']):9.2g}"
+                  f" {row['max_locked_creep']:9.2g} {row['wall_s']:7.2f}")
+    print("\nwall time, s (sum of the shift scenarios' simulate() walls; bare mj_step µs/step)")
+    for d in dts:
+        sc = res["shift_runs"][repr(d)]
+        sim = sum(v for s in sc.values() for v in s["sim_wall_s"].values() if v)
+        print(f"  {d:8g}: {sim:7.2f} s   bare {res['bare_step_us'].get(repr(d), math.nan):.2f} "
+              "µs/step")
+    print(f"\nrecommended dt: {res['decision']['recommended_dt_s']:g} s "
+          f"(passing: {', '.join(f'{d:g}' for d in res['decision']['passing'])})")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "timestep.json"))
+    ap.add_argument("--quick", action="store_true", help="only 1e-4 and 1e-3 (a smoke test)")
+    ap.add_argument("--from-json", metavar="F",
+                    help="re-analyse and re-print a saved result (no new runs)")
+    a = ap.parse_args()
+    if a.from_json:
+        res = json.loads(Path(a.from_json).read_text(encoding="utf-8"))
+        all_dts = [float(d) for d in res["dts"]]
+        res["shift_metrics"] = compare_shifts(res["shift_runs"], all_dts)
+        res["replay"] = compare_replays(res["replay_runs"], all_dts)
+        res["decision"] = decide(res["shift_metrics"], res["constraints"], res["internal"],
+                                 all_dts)
+        print_tables(res)
+        return
+    dts = [REF_DT, 1e-3] if a.quick else list(DTS)
+    all_dts = sorted({FINE_DT, *dts})
+    ramp_dts = sorted({*all_dts, *(d / 2 for d in dts)})
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="bench_timestep_") as td:
+        tmp = Path(td)
+        print("shift scenarios", flush=True)
+        shifts = shift_runs(tmp, all_dts)
+        print("replays", flush=True)
+        rep = replay_runs(tmp, all_dts)
+        print("constraints (range1-ramp)", flush=True)
+        ramp = ramp_runs(tmp, ramp_dts)
+        print("internal checks", flush=True)
+        internal = internal_checks(all_dts, [1e-5, REF_DT, 1e-3] if a.quick else list(PEER_DTS))
+        bare = bare_step(tmp, all_dts)
+        _, cli_peer_wall = cli_json(["run", "coupled-clutches", "--json"])
+    cmp_rows = compare_shifts(shifts, all_dts)
+    res = {
+        "dts": [repr(d) for d in all_dts], "ref_dt": REF_DT, "shift_tol": SHIFT_TOL,
+        "bounds": BOUNDS, "peer_bounds": PEER_BOUNDS,
+        "shift_metrics": cmp_rows, "shift_runs": shifts,
+        "replay": compare_replays(rep, all_dts), "replay_runs": rep,
+        "constraints": ramp, "internal": internal, "bare_step_us": bare,
+        "cli_coupled_clutches_wall_s": cli_peer_wall,
+        "decision": decide(cmp_rows, ramp, internal, all_dts),
+        "total_wall_s": time.perf_counter() - t0,
+    }
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=1, allow_nan=True), encoding="utf-8")
+    print_tables(res)
+    print(f"\nwritten {out} ({res['total_wall_s']:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
