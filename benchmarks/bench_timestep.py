@@ -48,12 +48,13 @@ SHARED = Path(os.environ.get("HMT_MJ_SHARED", ROOT.parent / "shared"))
 BENCH = SHARED / "bench"
 PEERS = SHARED / "peers" / "coupled-clutches"
 
-DTS = (1e-4, 2e-4, 2.5e-4, 5e-4, 1e-3)
-"""The candidate timesteps, s (1 ms must be a whole multiple)."""
+DTS = (1e-4, 1.25e-4, 2e-4, 2.5e-4, 5e-4, 1e-3)
+"""The candidate timesteps, s (1 ms must be a whole multiple): the issue's list and 1.25e-4
+(1 ms / 8), the only round divisor of 1 ms between 1e-4 and 2e-4."""
 REF_DT = 1e-4
 FINE_DT = 5e-5
 """A finer point, to see how far the 1e-4 reference itself is from convergence."""
-PEER_DTS = (1e-5, 1e-4, 2e-4, 2.5e-4, 5e-4, 1e-3)
+PEER_DTS = (1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 2.5e-4, 5e-4, 1e-3)
 
 SHIFT_SCENARIOS = ("launch-15kph", "subshift-12-nodelay", "subshift-12-100nm",
                    "subshift-12-300nm", "downshift-321")
@@ -128,14 +129,22 @@ def params_file(tmp: Path, dt: float) -> Path:
 def shift_runs(tmp: Path, dts: list[float]) -> dict[str, Any]:
     """{dt: {scenario: {"metrics": {label: {...}}, "wall_s": ..., "sim_wall_s": {...}}}}."""
     out: dict[str, Any] = {}
+    gv = gear_values()
     for dt in dts:
         f = params_file(tmp, dt)
         out[repr(dt)] = {}
         for sc in SHIFT_SCENARIOS:
-            d, wall = cli_json(["run", sc, "--params", str(f), "--json", "--no-record"])
+            # the sub-shift runs are written (to measure the constraint errors at lock-up)
+            rec = ["--out", str(tmp / f"{sc}_{dt:g}")] if sc.startswith("subshift") else [
+                "--no-record"]
+            d, wall = cli_json(["run", sc, "--params", str(f), "--json", *rec])
             out[repr(dt)][sc] = {
                 "metrics": d["metrics"], "wall_s": wall,
                 "sim_wall_s": {k: v.get("wall_time_s") for k, v in d["metrics"].items()}}
+            if d.get("files"):
+                out[repr(dt)][sc]["constraints"] = {
+                    k: constraint_errors(load_npz(v["result"]), gv, t_from=0.01)
+                    for k, v in d["files"].items()}
             print(f"  dt {dt:g}  {sc:22s} {wall:6.2f} s", flush=True)
     return out
 
@@ -160,14 +169,54 @@ def _rel_err(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b)) / np.max(np.abs(a)))
 
 
+def gear_values() -> dict[str, float]:
+    g = cli_json(["params", "--json"])[0]["gears"]
+    gv = {k: v["value"] for k, v in g.items()}
+    gv["q"] = gv["z_s1"] * gv["z_p2"] / (gv["z_p1"] * gv["z_s2"])  # GearParams.q, PHYSICS.md §1.2
+    return gv
+
+
+def load_npz(path: str) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files if not k.startswith("__")}
+
+
+def constraint_errors(r: dict[str, np.ndarray], gv: dict[str, float],
+                      t_from: float = 0.0) -> dict[str, Any]:
+    """Gear-ratio and Willis errors as tests/model/test_constraints.py measures them.
+
+    Scales (the max of the driven speed, of the sun speed) are over the whole run; the errors
+    over ``t >= t_from`` (0: the test's measure). Also the time of the largest gear error.
+    """
+    keep = r["time_s"] >= t_from
+    gear, t_max = {}, {}
+    for a, b, ratio in (
+            ("w_pump_rad_s", "w_in_rad_s", gv["i_ep"]), ("w_sun1_rad_s", "w_in_rad_s", 1.0),
+            ("w_ring_rad_s", "w_motor_rad_s", gv["i_mr"]),
+            ("w_odd_shaft_rad_s", "w_carrier_rad_s", 1.0),
+            ("w_even_shaft_rad_s", "w_sun2_rad_s", 1.0),
+            ("w_vehicle_rad_s", "w_out_rad_s", 1.0)):
+        e = np.abs(r[a] - ratio * r[b])[keep] / np.max(np.abs(r[a]))
+        gear[f"{a}/{b}"] = float(np.max(e))
+        t_max[f"{a}/{b}"] = float(r["time_s"][keep][np.argmax(e)])
+    ws, wr, wc, w2 = (r[k] for k in ("w_sun1_rad_s", "w_ring_rad_s", "w_carrier_rad_s",
+                                      "w_sun2_rad_s"))
+    r1 = (gv["z_s1"] * ws + gv["z_r"] * wr) / (gv["z_s1"] + gv["z_r"]) - wc
+    r2 = gv["q"] * ws + (1 - gv["q"]) * wc - w2
+    scale = np.max(np.abs(ws))
+    worst = max(gear, key=gear.__getitem__)
+    return {"gear_ratio_rel": gear, "gear_ratio_rel_max": gear[worst], "gear_worst": worst,
+            "t_gear_worst_s": t_max[worst],
+            "willis_ring_rel": float(np.max(np.abs(r1[keep])) / scale),
+            "willis_sun2_rel": float(np.max(np.abs(r2[keep])) / scale)}
+
+
 def ramp_runs(tmp: Path, dts: list[float]) -> dict[str, Any]:
     """range1-ramp at each dt: the constraint errors of tests/model/test_constraints.py.
 
     Returns {dt: {errors...}} and keeps the output speed and torque for the halving check.
     """
-    g = cli_json(["params", "--json"])[0]["gears"]
-    gv = {k: v["value"] for k, v in g.items()}
-    gv["q"] = gv["z_s1"] * gv["z_p2"] / (gv["z_p1"] * gv["z_s2"])  # GearParams.q, PHYSICS.md §1.2
+    gv = gear_values()
     out: dict[str, Any] = {}
     traces: dict[str, dict[str, np.ndarray]] = {}
     for dt in dts:
@@ -175,25 +224,12 @@ def ramp_runs(tmp: Path, dts: list[float]) -> dict[str, Any]:
         od = tmp / f"ramp_{dt:g}"
         d, wall = cli_json(["run", "range1-ramp", "--params", str(f), "--json", "--out", str(od)])
         npz = d["files"]["range1-ramp"]["result"]
-        with np.load(npz, allow_pickle=False) as z:
-            r = {k: z[k] for k in z.files if not k.startswith("__")}
-        # test_gear_ratio_error
-        gear = {f"{a}/{b}": _rel_err(r[a], ratio * r[b]) for a, b, ratio in (
-            ("w_pump_rad_s", "w_in_rad_s", gv["i_ep"]), ("w_sun1_rad_s", "w_in_rad_s", 1.0),
-            ("w_ring_rad_s", "w_motor_rad_s", gv["i_mr"]),
-            ("w_odd_shaft_rad_s", "w_carrier_rad_s", 1.0),
-            ("w_even_shaft_rad_s", "w_sun2_rad_s", 1.0),
-            ("w_vehicle_rad_s", "w_out_rad_s", 1.0))}
-        # test_willis_residuals
-        ws, wr, wc, w2 = (r[k] for k in ("w_sun1_rad_s", "w_ring_rad_s", "w_carrier_rad_s",
-                                          "w_sun2_rad_s"))
-        r1 = (gv["z_s1"] * ws + gv["z_r"] * wr) / (gv["z_s1"] + gv["z_r"]) - wc
-        r2 = gv["q"] * ws + (1 - gv["q"]) * wc - w2
-        scale = np.max(np.abs(ws))
+        r = load_npz(npz)
         out[repr(dt)] = {
-            "gear_ratio_rel": gear, "gear_ratio_rel_max": max(gear.values()),
-            "willis_ring_rel": float(np.max(np.abs(r1)) / scale),
-            "willis_sun2_rel": float(np.max(np.abs(r2)) / scale),
+            # test_gear_ratio_error, test_willis_residuals: the whole run, as the test
+            **constraint_errors(r, gv),
+            # the same after the start-up transient (load applied at t = 0)
+            "after_10ms": constraint_errors(r, gv, t_from=0.01),
             # test_locked_clutch_creep
             "creep_cl1_rad_s": float(np.max(np.abs(r["slip_cl1_rad_s"]))),
             "creep_for_rad_s": float(np.max(np.abs(r["slip_for_rad_s"]))),
@@ -260,6 +296,7 @@ def internal_checks(dts: list[float], peer_dts: list[float]) -> dict[str, Any]:
                     "rms_error": max(j.rms_error for j in cmp.joints),
                     "max_event_time_error": cmp.max_event_time_error,
                     "unmatched": len(cmp.unmatched)}
+            row["failures"] = peer_failures(row)
             out["peer"][repr(dt)] = row
             print(f"  peer dt {dt:g}  {res.wall_time:6.2f} s", flush=True)
     return out
@@ -360,8 +397,19 @@ def compare_replays(rep: dict[str, Any], dts: list[float]) -> list[dict[str, Any
     return rows
 
 
+def peer_failures(row: dict[str, Any]) -> list[str]:
+    """The bounds of tests/model/test_peer_coupled_clutches.py that a peer run misses."""
+    fails = [f"{tool} {n} = {row[tool][n]:.3g} > {b:g}" for tool in ("SystemModeler", "MapleSim")
+             for n, b in PEER_BOUNDS.items() if n in row[tool] and row[tool][n] > b]
+    if row["max_locked_creep"] > PEER_BOUNDS["max_locked_creep"]:
+        fails.append(f"max_locked_creep = {row['max_locked_creep']:.3g}")
+    if row["n_events"] != 6 or any(row[t]["unmatched"] for t in ("SystemModeler", "MapleSim")):
+        fails.append(f"{row['n_events']} events (6 expected)")
+    return fails
+
+
 def decide(cmp_rows: list[dict[str, Any]], ramp: dict[str, Any], internal: dict[str, Any],
-           dts: list[float]) -> dict[str, Any]:
+           dts: list[float], shift_runs: dict[str, Any]) -> dict[str, Any]:
     """The largest dt that keeps every shift metric and every constraint bound."""
     per_dt: dict[str, Any] = {}
     for dt in dts:
@@ -380,8 +428,23 @@ def decide(cmp_rows: list[dict[str, Any]], ramp: dict[str, Any], internal: dict[
         }
         bound_fails = [f"{n} = {v:.3g} > {BOUNDS[n]:g}" for n, v in checks.items()
                        if not math.isnan(v) and v > BOUNDS[n]]
+        # informational, no test bounds them: the ramp after its start-up transient, and the
+        # sub-shift runs (their lock-up) after 10 ms
+        a10 = rr["after_10ms"]
+        info = {"gear_ratio_rel_ramp_after_10ms": a10["gear_ratio_rel_max"],
+                "willis_rel_ramp_after_10ms": max(a10["willis_ring_rel"], a10["willis_sun2_rel"])}
+        for sd in shift_runs.get(k, {}).values():
+            for lab, c in sd.get("constraints", {}).items():
+                info[f"gear_ratio_rel_{lab}"] = c["gear_ratio_rel_max"]
+                info[f"t_gear_worst_s_{lab}"] = c["t_gear_worst_s"]
         per_dt[k] = {"shift_failures": fails, "bound_values": checks,
-                     "bound_failures": bound_fails, "ok": not fails and not bound_fails}
+                     "bound_failures": bound_fails, "informational": info,
+                     "ok": not fails and not bound_fails}
+    cont = [abs(r["change"][repr(FINE_DT)]) for r in cmp_rows
+            if r["kind"] == "continuous" and r["change"].get(repr(FINE_DT)) is not None]
+    # first-order error (the study shows change ∝ |dt - 1e-4|): the 1e-4 reference is off the
+    # dt -> 0 limit by about twice its change to 5e-5
+    ref_err = 2 * max(cont) if cont else math.nan
     ok = [dt for dt in dts if per_dt[repr(dt)]["ok"]]
     # the largest dt such that it and every smaller candidate pass
     best = REF_DT
@@ -389,7 +452,8 @@ def decide(cmp_rows: list[dict[str, Any]], ramp: dict[str, Any], internal: dict[
         if not per_dt[repr(dt)]["ok"]:
             break
         best = dt
-    return {"per_dt": per_dt, "passing": ok, "recommended_dt_s": best}
+    return {"per_dt": per_dt, "passing": ok, "recommended_dt_s": best,
+            "ref_dt_error_estimate": ref_err}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -434,6 +498,11 @@ def print_tables(res: dict[str, Any]) -> None:
     for n in names:
         vals = [res["decision"]["per_dt"][repr(d)]["bound_values"][n] for d in dts]
         print(f"{n:22s}{BOUNDS[n]:9.0e}" + "".join(f"{_f(v):>11s}" for v in vals))
+    print("informational (no test bound)")
+    info_keys = list(res["decision"]["per_dt"][repr(dts[0])]["informational"])
+    for n in info_keys:
+        vals = [res["decision"]["per_dt"][repr(d)]["informational"].get(n) for d in dts]
+        print(f"{n[:31]:31s}" + "".join(f"{_f(v):>11s}" for v in vals))
     print("\nreplay residuals: largest relative change of a channel's RMS (all channels)")
     print(f"{'run':24s}{hdr}")
     for run in REPLAY_RUNS:
@@ -451,6 +520,12 @@ def print_tables(res: dict[str, Any]) -> None:
                                                           "rms_error"))
                   + f" {max(sm['max_event_time_error'], ms['max_event_time_error']):9.2g}"
                   f" {row['max_locked_creep']:9.2g} {row['wall_s']:7.2f}")
+        for d, row in res["internal"]["peer"].items():
+            pf = peer_failures(row)
+            print(f"  peer dt {float(d):g}: " + ("passes the test bounds" if not pf else
+                                                 "; ".join(pf)))
+    print(f"\nfirst-order estimate of the 1e-4 reference's own error (2 x change to 5e-5): "
+          f"{res['decision'].get('ref_dt_error_estimate', math.nan):.3g} (worst metric)")
     print("\nwall time, s (sum of the shift scenarios' simulate() walls; bare mj_step µs/step)")
     for d in dts:
         sc = res["shift_runs"][repr(d)]
@@ -474,7 +549,7 @@ def main() -> None:
         res["shift_metrics"] = compare_shifts(res["shift_runs"], all_dts)
         res["replay"] = compare_replays(res["replay_runs"], all_dts)
         res["decision"] = decide(res["shift_metrics"], res["constraints"], res["internal"],
-                                 all_dts)
+                                 all_dts, res["shift_runs"])
         print_tables(res)
         return
     dts = [REF_DT, 1e-3] if a.quick else list(DTS)
@@ -501,7 +576,7 @@ def main() -> None:
         "replay": compare_replays(rep, all_dts), "replay_runs": rep,
         "constraints": ramp, "internal": internal, "bare_step_us": bare,
         "cli_coupled_clutches_wall_s": cli_peer_wall,
-        "decision": decide(cmp_rows, ramp, internal, all_dts),
+        "decision": decide(cmp_rows, ramp, internal, all_dts, shifts),
         "total_wall_s": time.perf_counter() - t0,
     }
     out = Path(a.out)
