@@ -536,12 +536,93 @@ def print_tables(res: dict[str, Any]) -> None:
           f"(passing: {', '.join(f'{d:g}' for d in res['decision']['passing'])})")
 
 
+def markdown(res: dict[str, Any]) -> str:
+    """The tables of docs/timestep.md, from a result."""
+    dts = [float(d) for d in res["dts"]]
+    hdr = "| | " + " | ".join(f"{d:g}" for d in dts) + " |\n|---|" + "---:|" * len(dts) + "\n"
+    per = res["decision"]["per_dt"]
+    lines = ["**Shift metrics** (worst relative change against dt = 1e-4 over the 5 scenarios, "
+             "9 runs, 15 shifts; near-zero metrics as absolute change; event times in plant "
+             "periods)\n", hdr]
+
+    def worst(kind: str, d: float) -> tuple[float, str]:
+        rows = [r for r in res["shift_metrics"] if r["kind"] == kind
+                and r["change"].get(repr(d)) is not None]
+        if not rows:
+            return math.nan, ""
+        def size(r: dict[str, Any]) -> float:
+            c = abs(r["change"][repr(d)])
+            if kind == "near_zero":  # as a fraction of its tolerance (units differ)
+                return c / NEAR_ZERO[r["metric"].split(" ", 1)[1]][1]
+            return c
+
+        r = max(rows, key=size)
+        return size(r), f"{r['scenario']} {r['run']} {r['metric']}"
+
+    cells = [worst("continuous", d) for d in dts]
+    lines.append("| worst relative change | " + " | ".join(
+        f"{100 * c:.2f} %" for c, _ in cells) + " |\n")
+    lines.append("| metrics over 0.5 % | " + " | ".join(
+        str(len(per[repr(d)]["shift_failures"])) for d in dts) + " |\n")
+    for kind, label in (("near_zero", "near-zero metrics, worst abs change / tolerance"),
+                        ("quantised", "event times moved (periods)"),
+                        ("discrete", "shift count / final range changed")):
+        lines.append(f"| {label} | " + " | ".join(_f(worst(kind, d)[0]) for d in dts) + " |\n")
+    lines.append("\n**Per scenario** (worst relative change of a continuous shift metric)\n\n")
+    lines.append(hdr)
+    for sc in SHIFT_SCENARIOS:
+        for lab in res["shift_runs"][repr(REF_DT)][sc]["metrics"]:
+            rows = [r for r in res["shift_metrics"] if r["scenario"] == sc and r["run"] == lab
+                    and r["kind"] == "continuous"]
+            name = sc if lab == sc else f"{sc} ({lab})"
+            lines.append(f"| {name} | " + " | ".join(
+                f"{100 * max(abs(r['change'][repr(d)]) for r in rows):.2f} %" for d in dts)
+                + " |\n")
+    lines.append("\n**Bounds of the existing tests** (range1-ramp unless stated)\n\n")
+    lines.append("| check (bound) | " + " | ".join(f"{d:g}" for d in dts) + " |\n|---|"
+                 + "---:|" * len(dts) + "\n")
+    for n, b in BOUNDS.items():
+        lines.append(f"| {n} (< {b:g}) | " + " | ".join(
+            _f(per[repr(d)]["bound_values"][n]) for d in dts) + " |\n")
+    for n in ("gear_ratio_rel_ramp_after_10ms", "gear_ratio_rel_subshift-12-100nm",
+              "gear_ratio_rel_subshift-12-300nm"):
+        lines.append(f"| {n} (no bound) | " + " | ".join(
+            _f(per[repr(d)]["informational"].get(n)) for d in dts) + " |\n")
+    lines.append("\n**Replay residuals** (largest relative change of a channel's RMS residual; "
+                 "the channel)\n\n" + hdr)
+    for run in REPLAY_RUNS:
+        rows = [r for r in res["replay"] if r["run"] == run]
+        cells = []
+        for d in dts:
+            r = max(rows, key=lambda r: r["rms_change"][repr(d)] or 0)
+            c = r["rms_change"][repr(d)] or 0
+            cells.append(f"{100 * c:.2f} % {r['channel']}" if c else "0")
+        lines.append(f"| {run} | " + " | ".join(cells) + " |\n")
+    if res["internal"].get("peer"):
+        lines.append("\n**CoupledClutches peer** (worst joint, SystemModeler / MapleSim; bounds "
+                     "1e-4 outside events, 3e-4 max, 2e-5 RMS)\n\n| dt | outside events | "
+                     "max | RMS | event time | wall s | test bounds |\n|---:|---:|---:|---:|"
+                     "---:|---:|---|\n")
+        for d, row in res["internal"]["peer"].items():
+            sm, ms = row["SystemModeler"], row["MapleSim"]
+            cell = [f"{sm[k]:.2g} / {ms[k]:.2g}" for k in ("max_outside_events", "max_error",
+                                                          "rms_error")]
+            et = max(sm["max_event_time_error"], ms["max_event_time_error"])
+            ok = "pass" if not peer_failures(row) else "fail: " + ", ".join(
+                sorted({f.split(" ")[1] for f in peer_failures(row)}))
+            lines.append(f"| {float(d):g} | " + " | ".join(cell) + f" | {et:.2g} | "
+                         f"{row['wall_s']:.2f} | {ok} |\n")
+    return "".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "timestep.json"))
     ap.add_argument("--quick", action="store_true", help="only 1e-4 and 1e-3 (a smoke test)")
     ap.add_argument("--from-json", metavar="F",
                     help="re-analyse and re-print a saved result (no new runs)")
+    ap.add_argument("--markdown", action="store_true",
+                    help="with --from-json: print the tables of docs/timestep.md")
     a = ap.parse_args()
     if a.from_json:
         res = json.loads(Path(a.from_json).read_text(encoding="utf-8"))
@@ -550,7 +631,7 @@ def main() -> None:
         res["replay"] = compare_replays(res["replay_runs"], all_dts)
         res["decision"] = decide(res["shift_metrics"], res["constraints"], res["internal"],
                                  all_dts, res["shift_runs"])
-        print_tables(res)
+        print(markdown(res)) if a.markdown else print_tables(res)
         return
     dts = [REF_DT, 1e-3] if a.quick else list(DTS)
     all_dts = sorted({FINE_DT, *dts})
