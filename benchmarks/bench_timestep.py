@@ -302,6 +302,21 @@ def internal_checks(dts: list[float], peer_dts: list[float]) -> dict[str, Any]:
     return out
 
 
+def paired_walls(tmp: Path, dts: list[float], repeats: int = 3) -> dict[str, Any]:
+    """Wall time of launch-15kph (its two 20 s runs), dts interleaved, median of ``repeats``.
+
+    On a shared machine only times taken close together compare; the shift runs above are
+    timed one dt after the other and are noisier.
+    """
+    walls: dict[str, list[float]] = {repr(dt): [] for dt in dts}
+    for _ in range(repeats):
+        for dt in dts:
+            d, _wall = cli_json(["run", "launch-15kph", "--params", str(params_file(tmp, dt)),
+                                 "--json", "--no-record"])
+            walls[repr(dt)].append(sum(m["wall_time_s"] for m in d["metrics"].values()))
+    return {k: {"median_s": float(np.median(v)), "all_s": v} for k, v in walls.items()}
+
+
 def bare_step(tmp: Path, dts: list[float], n_steps: int = 50_000) -> dict[str, float]:
     """Bare ``mj_step`` µs per step of the exported MJCF at each dt (range 1, loaded)."""
     import mujoco  # noqa: PLC0415
@@ -543,7 +558,7 @@ def markdown(res: dict[str, Any]) -> str:
     per = res["decision"]["per_dt"]
     lines = ["**Shift metrics** (worst relative change against dt = 1e-4 over the 5 scenarios, "
              "9 runs, 15 shifts; near-zero metrics as absolute change; event times in plant "
-             "periods)\n", hdr]
+             "periods)\n\n", hdr]
 
     def worst(kind: str, d: float) -> tuple[float, str]:
         rows = [r for r in res["shift_metrics"] if r["kind"] == kind
@@ -598,6 +613,19 @@ def markdown(res: dict[str, Any]) -> str:
             c = r["rms_change"][repr(d)] or 0
             cells.append(f"{100 * c:.2f} % {r['channel']}" if c else "0")
         lines.append(f"| {run} | " + " | ".join(cells) + " |\n")
+    if "paired_wall_s" in res:
+        pw = res["paired_wall_s"]
+        ks = [k for k in res["dts"] if k in pw]
+        lines.append("\n**Wall time** (launch-15kph, its two 20 s runs, median of 3 interleaved "
+                     "repeats; bare mj_step of the exported MJCF, timed once per dt, noisier)"
+                     "\n\n| | " + " | ".join(f"{float(k):g}" for k in ks) + " |\n|---|"
+                     + "---:|" * len(ks) + "\n")
+        lines.append("| launch-15kph wall s | " + " | ".join(
+            f"{pw[k]['median_s']:.2f}" for k in ks) + " |\n")
+        lines.append("| relative to 1e-4 | " + " | ".join(
+            f"{pw[k]['median_s'] / pw[repr(REF_DT)]['median_s']:.2f}" for k in ks) + " |\n")
+        lines.append("| bare mj_step µs/step | " + " | ".join(
+            f"{res['bare_step_us'][k]:.1f}" for k in ks) + " |\n")
     if res["internal"].get("peer"):
         lines.append("\n**CoupledClutches peer** (worst joint, SystemModeler / MapleSim; bounds "
                      "1e-4 outside events, 3e-4 max, 2e-5 RMS)\n\n| dt | outside events | "
@@ -621,6 +649,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="only 1e-4 and 1e-3 (a smoke test)")
     ap.add_argument("--from-json", metavar="F",
                     help="re-analyse and re-print a saved result (no new runs)")
+    ap.add_argument("--timing", action="store_true",
+                    help="only the paired wall-time measurement, added to the --out file")
     ap.add_argument("--markdown", action="store_true",
                     help="with --from-json: print the tables of docs/timestep.md")
     a = ap.parse_args()
@@ -635,6 +665,15 @@ def main() -> None:
         return
     dts = [REF_DT, 1e-3] if a.quick else list(DTS)
     all_dts = sorted({FINE_DT, *dts})
+    if a.timing:
+        out = Path(a.out)
+        res = json.loads(out.read_text(encoding="utf-8"))
+        with tempfile.TemporaryDirectory(prefix="bench_timestep_") as td:
+            res["paired_wall_s"] = paired_walls(Path(td), dts)
+        out.write_text(json.dumps(res, allow_nan=True), encoding="utf-8")
+        for k, v in res["paired_wall_s"].items():
+            print(f"  dt {float(k):g}: launch-15kph (2 x 20 s) {v['median_s']:.2f} s wall")
+        return
     ramp_dts = sorted({*all_dts, *(d / 2 for d in dts)})
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench_timestep_") as td:
@@ -648,6 +687,7 @@ def main() -> None:
         print("internal checks", flush=True)
         internal = internal_checks(all_dts, [1e-5, REF_DT, 1e-3] if a.quick else list(PEER_DTS))
         bare = bare_step(tmp, all_dts)
+        walls = paired_walls(tmp, dts)
         _, cli_peer_wall = cli_json(["run", "coupled-clutches", "--json"])
     cmp_rows = compare_shifts(shifts, all_dts)
     res = {
@@ -656,13 +696,13 @@ def main() -> None:
         "shift_metrics": cmp_rows, "shift_runs": shifts,
         "replay": compare_replays(rep, all_dts), "replay_runs": rep,
         "constraints": ramp, "internal": internal, "bare_step_us": bare,
-        "cli_coupled_clutches_wall_s": cli_peer_wall,
+        "cli_coupled_clutches_wall_s": cli_peer_wall, "paired_wall_s": walls,
         "decision": decide(cmp_rows, ramp, internal, all_dts, shifts),
         "total_wall_s": time.perf_counter() - t0,
     }
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(res, indent=1, allow_nan=True), encoding="utf-8")
+    out.write_text(json.dumps(res, allow_nan=True), encoding="utf-8")
     print_tables(res)
     print(f"\nwritten {out} ({res['total_wall_s']:.0f} s)")
 
