@@ -109,9 +109,10 @@ class SimParams(ParamsBase):
     """Numerical settings of the simulation."""
 
     dt_s: float = sourced(
-        1.0e-4, "chosen: halving it changes output speed and torque by < 0.5 % "
-        "(tests/model/test_timestep.py), and the full loop at 1 kHz keeps >= 0.8 of bare "
-        "mj_step throughput (benchmarks/bench_step.py)", "s", lo=1e-6, hi=1e-2)
+        1.25e-4, "chosen by convergence (docs/timestep.md, benchmarks/bench_timestep.py): the "
+        "largest divisor of the 1 ms plant period that keeps every shift metric within 0.5 % "
+        "of dt = 1e-4 and every constraint bound of the tests; 2e-4 moves three slip-energy/"
+        "jerk metrics by 0.6-0.7 % and the gear-ratio error past 1e-6", "s", lo=1e-6, hi=1e-2)
     noslip_iterations: int = sourced(
         5, "measured: without the noslip pass a locked clutch creeps at (1-dmax)·A·T·dt, "
         "1.9e-4 rad/s at 150 N·m and dt 2e-4; with 5 iterations it creeps < 1e-6 rad/s "
