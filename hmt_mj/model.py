@@ -247,7 +247,8 @@ class HsuCoupling:
     spring's rest length is moved by the same amount.
     """
 
-    __slots__ = ("_m", "_wrap", "_cp", "_q_pump", "_ten", "stroke")
+    __slots__ = ("_m", "_wrap", "_cp", "_q_pump", "_ten", "stroke", "_data", "_qpos", "_len",
+                 "_ls", "_k", "_wrap_prm")
 
     def __init__(self, hm: HmtModel, data: mujoco.MjData, istroke: float = 0.0) -> None:
         self._m = hm.model
@@ -255,20 +256,34 @@ class HsuCoupling:
         self._cp = hm.params.hsu.disp_pump_max_m3_rad / VOLUME_SCALE_M3
         self._q_pump = hm.ids.qpos["pump"]
         self._ten = hm.ids.hsu_tendon
+        # views of the arrays read and written every plant period (fetching an array from
+        # MjModel/MjData costs more than the arithmetic); the data's are refreshed if another
+        # MjData is passed
+        self._ls = self._m.tendon_lengthspring[self._ten]
+        self._k = self._m.tendon_stiffness
+        self._wrap_prm = self._m.wrap_prm
+        self._data = None
         self.stroke = 0.0
         self._m.wrap_prm[self._wrap] = 0.0
         self.set_stroke(data, istroke)
+
+    def _views(self, data: mujoco.MjData) -> None:
+        self._data = data
+        self._qpos = data.qpos
+        self._len = data.ten_length
 
     def set_stroke(self, data: mujoco.MjData, istroke: float) -> None:
         """Set the stroke (dimensionless, clipped to [-1, 1])."""
         s = -1.0 if istroke < -1.0 else (1.0 if istroke > 1.0 else istroke)
         ds = s - self.stroke
         if ds != 0.0:
-            shift = ds * self._cp * float(data.qpos[self._q_pump])
-            ls = self._m.tendon_lengthspring[self._ten]
+            if data is not self._data:
+                self._views(data)
+            shift = ds * self._cp * float(self._qpos[self._q_pump])
+            ls = self._ls
             ls[0] += shift
             ls[1] += shift
-            self._m.wrap_prm[self._wrap] = s * self._cp
+            self._wrap_prm[self._wrap] = s * self._cp
             self.stroke = s
 
     def set_pressure(self, data: mujoco.MjData, dp_pa: float) -> None:
@@ -281,9 +296,10 @@ class HsuCoupling:
 
     def pressure_pa(self, data: mujoco.MjData) -> float:
         """Pressure difference ΔP in Pa (positive: the pump delivers on port A at + stroke)."""
-        ls = float(self._m.tendon_lengthspring[self._ten, 0])
-        return (float(data.ten_length[self._ten]) - ls) * float(
-            self._m.tendon_stiffness[self._ten]) * 1e6
+        if data is not self._data:
+            self._views(data)
+        ten = self._ten
+        return (float(self._len[ten]) - float(self._ls[0])) * float(self._k[ten]) * 1e6
 
 
 def speeds_to_qvel(hm: HmtModel, speeds: object) -> np.ndarray:
