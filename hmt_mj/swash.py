@@ -52,7 +52,7 @@ class SwashPlate:
         ``u`` such that Γ[u] = istroke0 along the initial loading curve.
     """
 
-    __slots__ = ("_mpi", "_stream", "_a", "_b", "x", "v", "y", "u")
+    __slots__ = ("_mpi", "_stream", "_a", "_b", "x", "v", "y", "u", "_u_in")
 
     def __init__(self, sw: SwashParams, dt_s: float, istroke0: float = 0.0) -> None:
         self._mpi = mpi_from_params(sw)
@@ -73,6 +73,7 @@ class SwashPlate:
         self.y = float(self._mpi.apply(np.array([u0]), z0)[-1])
         self.x = self.y
         self.v = 0.0
+        self._u_in = float("nan")  # the hysteresis' last input (none yet)
 
     @property
     def mpi(self) -> MPIModel:
@@ -83,8 +84,12 @@ class SwashPlate:
         """Advance one period with valve command ``u`` (clipped to [-1, 1]); returns istroke."""
         u = -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
         self.u = u
-        y = self._stream.step(u)
-        self.y = y
+        if u != self._u_in:
+            # the hysteresis is rate-independent: the same input again leaves its memory and
+            # output as they are (the command changes once per TCU period, not every period)
+            self._u_in = u
+            self.y = self._stream.step(u)
+        y = self.y
         a, b = self._a, self._b
         x, v = self.x, self.v
         self.x = a[0] * x + a[1] * v + b[0] * y
