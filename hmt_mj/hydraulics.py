@@ -125,7 +125,7 @@ class ClutchHydraulics:
         q_fill = 0.0
         fill_scale = self._fill_rate * math.sqrt(max(p_line, 0.0) / self._p_nom) * dt
         p, fill, spool, cap, sw = self.p, self.fill, self.spool, self.cap, self._switch_at
-        k_t = self._k_torque
+        k_t, rise, dump = self._k_torque, self._rise, self._dump
         clamped = self.clamped
         for i in range(self.n):
             if t_s >= sw[i]:
@@ -144,18 +144,20 @@ class ClutchHydraulics:
                     clamped[i] = fill[i] >= 1.0
                     cap[i] = k_t * p[i] if clamped[i] else 0.0
                 else:
-                    pi = p[i] + (p_line - p[i]) * self._rise
+                    pi = p[i]
+                    pi = pi + (p_line - pi) * rise
                     p[i] = pi
                     clamped[i] = True
                     cap[i] = k_t * pi
             else:
-                pi = p[i] * self._dump
+                pi = p[i] * dump
                 p[i] = pi
                 if pi < p_kiss:
                     # the return spring pushes the piston back: the clamp force fades out
-                    fill[i] = pi / p_kiss if p_kiss > 0.0 else 0.0
-                    cap[i] = k_t * pi * fill[i] if clamped[i] else 0.0
-                    if fill[i] < 1e-3:
+                    fi = pi / p_kiss if p_kiss > 0.0 else 0.0
+                    fill[i] = fi
+                    cap[i] = k_t * pi * fi if clamped[i] else 0.0
+                    if fi < 1e-3:
                         clamped[i] = False
                     if pi < 1.0:  # below 1 Pa the piston is home: empty
                         p[i] = fill[i] = cap[i] = 0.0
