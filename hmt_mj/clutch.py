@@ -492,13 +492,15 @@ class FastClutches:
 
         The friction rows follow the equality rows, one per engaged clutch in tendon order.
         """
-        d = self._data
         out = [0.0] * self._n
         eng = self._engaged
         if eng:
-            ne = d.ne
-            for j, f in zip(eng, d.efc_force[ne:ne + len(eng)].tolist(), strict=True):
-                out[j] = f
+            d = self._data
+            k = d.ne
+            f = d.efc_force.tolist()  # the whole (short) row list: cheaper than a slice
+            for j in eng:
+                out[j] = f[k]
+                k += 1
         self.torque = out
         return out
 
