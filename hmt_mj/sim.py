@@ -168,23 +168,46 @@ class Plant:
 
 
 class _Recorder:
-    """Preallocated columns filled one row per plant period."""
+    """Rows appended during the run (a list append is cheaper than a numpy row write), stacked
+    into columns once it is over.
+
+    What changes every period is appended every period (``rows``: the plant's scalars of
+    :attr:`PERIOD`, then per clutch pressure and capacity; ``qvel_rows``; ``tq_rows``); the
+    controller's command only when the controller runs (``cmd_rows``: :attr:`COMMAND`, then the
+    valves), and the bench's set points are known before the run (``inputs``).
+    """
 
     SCALARS = ("istroke", "u_stroke", "istroke_cmd", "p_hsu_pa", "p_line_pa", "tq_out_nm",
                "tq_in_nm", "tq_load_nm", "w_in_target_rad_s", "ctrl_state", "range",
                "v_target_kmh")
+    PERIOD = ("istroke", "p_hsu_pa", "p_line_pa", "tq_out_nm", "tq_in_nm")
+    COMMAND = ("u_stroke", "istroke_cmd", "ctrl_state", "range")
+    INPUTS = ("tq_load_nm", "w_in_target_rad_s", "v_target_kmh")
 
-    def __init__(self, n: int, nv: int) -> None:
-        # rows appended during the run (a list append is cheaper than a numpy row write)
+    def __init__(self, n: int, inputs: dict[str, np.ndarray]) -> None:
+        self.n = n
+        self.inputs = inputs
         self.qvel_rows: list[list[float]] = []
-        self.rows: list[tuple[float, ...]] = []  # scalars, then per clutch p, capacity, valve
+        self.rows: list[tuple[float, ...]] = []
         self.tq_rows: list[list[float]] = []
+        self.cmd_rows: list[tuple[float, ...]] = []
+        self.n_ctrl = 1
+        """Plant periods per command row."""
 
     def stack(self) -> None:
-        """Turn the rows into arrays once the run is over."""
+        """Turn the rows into arrays once the run is over (the columns of :attr:`scalars`:
+        :attr:`SCALARS`, then per clutch pressure, capacity, valve command)."""
+        n, nc = self.n, len(CLUTCHES)
         self.qvel = np.array(self.qvel_rows)
-        self.scalars = np.array(self.rows, dtype=float)
         self.tq_cl = np.array(self.tq_rows)
+        per = np.array(self.rows)
+        cmd = np.repeat(np.array(self.cmd_rows, dtype=float), self.n_ctrl, axis=0)[:n]
+        col = {k: per[:, j] for j, k in enumerate(self.PERIOD)}
+        col.update({k: cmd[:, j] for j, k in enumerate(self.COMMAND)})
+        col.update(self.inputs)
+        k, kc = len(self.PERIOD), len(self.COMMAND)
+        self.scalars = np.column_stack([col[key] for key in self.SCALARS]
+                                       + [per[:, k:k + 2 * nc], cmd[:, kc:kc + nc]])
 
     @property
     def p_cl(self) -> np.ndarray:
@@ -287,7 +310,9 @@ def simulate(
     swash, hyd, hsu = plant.swash, plant.hyd, plant.hsu
     controller.reset()
     obs = Observation()
-    rec = _Recorder(n, m.nv)
+    rec = _Recorder(n, {"tq_load_nm": load_set, "w_in_target_rad_s": w_in_set,
+                        "v_target_kmh": v_target})
+    rec.n_ctrl = n_ctrl
     ids = hm.ids
     d_veh = ids.dof["vehicle"]
     d_in, d_out, d_mot = ids.dof["input"], ids.dof["hmt_out"], ids.dof["motor"]
@@ -308,9 +333,11 @@ def simulate(
     swash_step, hyd_step, hyd_command = swash.step, hyd.step, hyd.command
     set_stroke, pressure = hsu.set_stroke, hsu.pressure_pa
     bank_write, ctl_step = bank.write, controller.step
-    w_set, l_set, v_set = w_in_set.tolist(), load_set.tolist(), v_target.tolist()
-    qv_rows, rows, tq_rows = rec.qvel_rows, rec.rows, rec.tq_rows
+    l_set, v_set = load_set.tolist(), v_target.tolist()
+    w_next, l_next = w_in_set[1:].tolist(), load_set[1:].tolist()
+    qv_rows, rows, tq_rows, cmd_rows = rec.qvel_rows, rec.rows, rec.tq_rows, rec.cmd_rows
     p_cl = hyd.p
+    half_dt = 0.5 * dt
     gc_was_enabled = gc.isenabled()
     gc.disable()  # the row lists only grow; collecting them every few thousand appends costs
     for i in range(n):
@@ -318,6 +345,7 @@ def simulate(
         qv = qvel.tolist()  # plain floats from here on (numpy scalars cost 5x per operation)
         w_in = qv[d_in]
         p_hsu = pressure(data)
+        tq_in = float(act_force[act_drive])
         if i % n_ctrl == 0:
             obs.t_s = t
             obs.w_in_rad_s = w_in
@@ -328,20 +356,21 @@ def simulate(
             obs.p_line_pa = hyd.p_line
             obs.p_clutch_pa = list(p_cl)
             obs.tq_out_nm = tq_out
-            obs.tq_in_nm = float(act_force[act_drive])
+            obs.tq_in_nm = tq_in
             obs.tq_load_nm = l_set[i]
             obs.v_target_kmh = v_set[i]
             cmd = ctl_step(t, obs)
             hyd_command(t, cmd.valves)
+            # the command holds until the next call: one row per call
+            cmd_rows.append((cmd.u_stroke, cmd.istroke_cmd, cmd.state, cmd.range, *cmd.valves))
         # record the state at t (before advancing)
         qv_rows.append(qv)
-        rows.append((swash.x, cmd.u_stroke, cmd.istroke_cmd, p_hsu, hyd.p_line, tq_out,
-                     act_force[act_drive], l_set[i], w_set[i], cmd.state, cmd.range, v_set[i],
-                     *p_cl, *cap, *cmd.valves))
+        rows.append((swash.x, p_hsu, hyd.p_line, tq_out, tq_in, *p_cl, *cap))
         tq_rows.append(tq_cl)
         if i == n - 1:
             break
         # advance the plant over [t, t + plant_dt]
+        t1 = t + plant_dt
         pcmd = cmd
         if effects:
             pcmd = _copy_command(cmd)
@@ -350,18 +379,18 @@ def simulate(
             if pcmd.valves != cmd.valves:
                 hyd_command(t, pcmd.valves)
         set_stroke(data, swash_step(pcmd.u_stroke))
-        hyd_step(t + plant_dt, w_in)
+        hyd_step(t1, w_in)
         for e in effects:
             e.before_step(t, plant)
         bank_write(cap)
-        ctrl[act_drive] = w_set[i + 1]
-        ctrl[act_dyno] = l_set[i + 1]
+        ctrl[act_drive] = w_next[i]
+        ctrl[act_dyno] = l_next[i]
         mstep(m, data, n_sub)
         tq_cl = bank_read()  # the clutch torques of the step just taken
         for e in effects:
-            e.after_step(t + plant_dt, plant)
-        tq_out = j_veh * float(qacc[d_veh]) + l_set[i + 1]
-        if abs(data.time - (t + plant_dt)) > 0.5 * dt:
+            e.after_step(t1, plant)
+        tq_out = j_veh * float(qacc[d_veh]) + l_next[i]
+        if abs(data.time - t1) > half_dt:
             check_warnings(data)
             raise SimulationError(f"MuJoCo reset the simulation at t = {t:.6f} s "
                                   f"(time is now {data.time:.6f} s)")
