@@ -55,7 +55,7 @@ class ClutchHydraulics:
     __slots__ = (
         "n", "dt", "cmd", "spool", "_switch_at", "fill", "p", "p_line", "cap",
         "_k_torque", "_p_kiss", "_fill_rate", "_p_nom", "_rise", "_dump", "_td_on", "_td_off",
-        "_v_fill", "_k_line", "_q_pump_per_rad", "_g_relief", "q_fill", "clamped",
+        "_v_fill", "_k_line", "_q_pump_per_rad", "_g_relief", "q_fill", "clamped", "_active",
     )
 
     def __init__(self, clutch: ClutchParams, supply: SupplyParams, n: int, dt_s: float) -> None:
@@ -82,6 +82,9 @@ class ClutchHydraulics:
         self.clamped = [False] * n
         self.q_fill = 0.0
         self.p_line = supply.line_pressure_pa
+        # the clutches whose state can change (a pending valve switch, an open spool or a
+        # pressure left), in index order; the others are empty and closed and stay so
+        self._active: list[int] = []
 
     def set_engaged(self, engaged: Sequence[int]) -> None:
         """Set the initial state: clutches with 1 are commanded, filled and at line pressure."""
@@ -94,6 +97,8 @@ class ClutchHydraulics:
             self.clamped[i] = bool(on)
             self.p[i] = self.p_line if on else 0.0
             self.cap[i] = self._k_torque * self.p[i] if on else 0.0
+        self._active = [i for i in range(self.n) if self.spool[i] or self.p[i] != 0.0
+                        or self._switch_at[i] != math.inf]
 
     def command(self, t_s: float, valves: Sequence[int]) -> None:
         """Apply valve commands (0/1 per clutch) given at time ``t_s``."""
@@ -108,6 +113,8 @@ class ClutchHydraulics:
                     self._switch_at[i] = math.inf  # edge cancelled before the spool moved
                 else:
                     self._switch_at[i] = t_s + (self._td_on if v else self._td_off)
+                    if i not in self._active:
+                        self._active = sorted([*self._active, i])
 
     def step(self, t_s: float, w_pump_shaft_rad_s: float) -> None:
         """Advance the valves, pistons and line by one period ending at ``t_s``.
@@ -127,12 +134,13 @@ class ClutchHydraulics:
         p, fill, spool, cap, sw = self.p, self.fill, self.spool, self.cap, self._switch_at
         k_t, rise, dump = self._k_torque, self._rise, self._dump
         clamped = self.clamped
-        for i in range(self.n):
+        emptied = False
+        for i in self._active:
             if t_s >= sw[i]:
                 spool[i] = self.cmd[i]
                 sw[i] = math.inf
             elif not spool[i] and p[i] == 0.0:
-                continue  # an empty, closed clutch: nothing changes (most of them, most times)
+                continue  # empty and closed, its valve switching later: nothing changes yet
             if spool[i]:
                 f = fill[i]
                 if f < 1.0:
@@ -161,8 +169,12 @@ class ClutchHydraulics:
                         clamped[i] = False
                     if pi < 1.0:  # below 1 Pa the piston is home: empty
                         p[i] = fill[i] = cap[i] = 0.0
+                        emptied = True
                 else:
                     cap[i] = k_t * pi if clamped[i] else 0.0
+        if emptied:
+            self._active = [i for i in self._active if spool[i] or p[i] != 0.0
+                            or sw[i] != math.inf]
         self.q_fill = q_fill
         # Line pressure: pump flow in, fill flow out, relief above the set pressure (implicit).
         q_net = self._q_pump_per_rad * abs(w_pump_shaft_rad_s) - q_fill
