@@ -472,6 +472,7 @@ class FastClutches:
         self._n = len(tids)
         self._t0 = tids[0]
         self._fl = model.tendon_frictionloss[tids[0]:tids[0] + len(tids)]
+        self._flv = memoryview(self._fl)  # item writes from plain floats, no numpy conversion
         # friction rows come in tendon order, one per tendon with a capacity > 0; the model's
         # only friction losses must be the clutches' (checked at the first read)
         if np.any(model.dof_frictionloss > 0.0) or np.count_nonzero(
@@ -484,8 +485,13 @@ class FastClutches:
 
     def write(self, caps_nm: Sequence[float]) -> None:
         """Write every clutch's capacity, N·m (0 or less: disengaged)."""
-        self._fl[:] = caps_nm
-        self._engaged = [j for j, c in enumerate(caps_nm) if c > 0.0]
+        fl = self._flv
+        eng = []
+        for j, c in enumerate(caps_nm):
+            fl[j] = c
+            if c > 0.0:
+                eng.append(j)
+        self._engaged = eng
 
     def read(self) -> list[float]:
         """Read the clutch torques of the step just taken into :attr:`torque` (a new list).

@@ -256,12 +256,12 @@ class HsuCoupling:
         self._cp = hm.params.hsu.disp_pump_max_m3_rad / VOLUME_SCALE_M3
         self._q_pump = hm.ids.qpos["pump"]
         self._ten = hm.ids.hsu_tendon
-        # views of the arrays read and written every plant period (fetching an array from
-        # MjModel/MjData costs more than the arithmetic); the data's are refreshed if another
-        # MjData is passed
-        self._ls = self._m.tendon_lengthspring[self._ten]
-        self._k = self._m.tendon_stiffness
-        self._wrap_prm = self._m.wrap_prm
+        # memoryviews of the arrays read and written every plant period (fetching an array
+        # from MjModel/MjData costs more than the arithmetic, and a memoryview's items are plain
+        # floats); the data's are refreshed if another MjData is passed
+        self._ls = memoryview(self._m.tendon_lengthspring[self._ten])
+        self._k = memoryview(self._m.tendon_stiffness)
+        self._wrap_prm = memoryview(self._m.wrap_prm)
         self._data = None
         self.stroke = 0.0
         self._m.wrap_prm[self._wrap] = 0.0
@@ -269,8 +269,8 @@ class HsuCoupling:
 
     def _views(self, data: mujoco.MjData) -> None:
         self._data = data
-        self._qpos = data.qpos
-        self._len = data.ten_length
+        self._qpos = memoryview(data.qpos)
+        self._len = memoryview(data.ten_length)
 
     def set_stroke(self, data: mujoco.MjData, istroke: float) -> None:
         """Set the stroke (dimensionless, clipped to [-1, 1])."""
@@ -279,7 +279,7 @@ class HsuCoupling:
         if ds != 0.0:
             if data is not self._data:
                 self._views(data)
-            shift = ds * self._cp * float(self._qpos[self._q_pump])
+            shift = ds * self._cp * self._qpos[self._q_pump]
             ls = self._ls
             ls[0] += shift
             ls[1] += shift
@@ -299,7 +299,7 @@ class HsuCoupling:
         if data is not self._data:
             self._views(data)
         ten = self._ten
-        return (float(self._len[ten]) - float(self._ls[0])) * float(self._k[ten]) * 1e6
+        return (self._len[ten] - self._ls[0]) * self._k[ten] * 1e6
 
 
 def speeds_to_qvel(hm: HmtModel, speeds: object) -> np.ndarray:

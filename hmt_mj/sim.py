@@ -318,7 +318,9 @@ def simulate(
     d_in, d_out, d_mot = ids.dof["input"], ids.dof["hmt_out"], ids.dof["motor"]
     j_veh = p.vehicle.inertia_at_output_kgm2
     act_drive, act_dyno = ids.drive, ids.dyno
-    qvel, qacc, ctrl, act_force = data.qvel, data.qacc, data.ctrl, data.actuator_force
+    qvel = data.qvel
+    # memoryviews: their items are plain floats, read and written without numpy scalars
+    qacc, ctrl, act_force = (memoryview(a) for a in (data.qacc, data.ctrl, data.actuator_force))
     cmd: Command = Command(swash.u, initial.engaged())
     cmd.range = initial.range
     hyd.command(0.0, cmd.valves)
@@ -345,7 +347,7 @@ def simulate(
         qv = qvel.tolist()  # plain floats from here on (numpy scalars cost 5x per operation)
         w_in = qv[d_in]
         p_hsu = pressure(data)
-        tq_in = float(act_force[act_drive])
+        tq_in = act_force[act_drive]
         if i % n_ctrl == 0:
             obs.t_s = t
             obs.w_in_rad_s = w_in
@@ -389,7 +391,7 @@ def simulate(
         tq_cl = bank_read()  # the clutch torques of the step just taken
         for e in effects:
             e.after_step(t1, plant)
-        tq_out = j_veh * float(qacc[d_veh]) + l_next[i]
+        tq_out = j_veh * qacc[d_veh] + l_next[i]
         if abs(data.time - t1) > half_dt:
             check_warnings(data)
             raise SimulationError(f"MuJoCo reset the simulation at t = {t:.6f} s "
