@@ -56,6 +56,7 @@ class ClutchHydraulics:
         "n", "dt", "cmd", "spool", "_switch_at", "fill", "p", "p_line", "cap",
         "_k_torque", "_p_kiss", "_fill_rate", "_p_nom", "_rise", "_dump", "_td_on", "_td_off",
         "_v_fill", "_k_line", "_q_pump_per_rad", "_g_relief", "q_fill", "clamped", "_active",
+        "_k_dt", "_q_relief_set", "_relief_den",
     )
 
     def __init__(self, clutch: ClutchParams, supply: SupplyParams, n: int, dt_s: float) -> None:
@@ -73,6 +74,10 @@ class ClutchHydraulics:
         self._k_line = supply.bulk_modulus_pa / supply.line_volume_m3
         self._q_pump_per_rad = supply.pump_disp_m3_rad
         self._g_relief = supply.relief_gain_m3_s_pa
+        # the line update's constant terms, evaluated once
+        self._k_dt = self._k_line * dt_s
+        self._q_relief_set = self._g_relief * self._p_nom
+        self._relief_den = 1.0 + self._k_dt * self._g_relief
         self.cmd = [0] * n
         self.spool = [0] * n
         self._switch_at = [math.inf] * n
@@ -130,7 +135,6 @@ class ClutchHydraulics:
         p_line = self.p_line
         p_kiss = self._p_kiss
         q_fill = 0.0
-        fill_scale = self._fill_rate * math.sqrt(max(p_line, 0.0) / self._p_nom) * dt
         p, fill, spool, cap, sw = self.p, self.fill, self.spool, self.cap, self._switch_at
         k_t, rise, dump = self._k_torque, self._rise, self._dump
         clamped = self.clamped
@@ -145,6 +149,7 @@ class ClutchHydraulics:
                 f = fill[i]
                 if f < 1.0:
                     # filling the clearance: spring pressure, no torque
+                    fill_scale = self._fill_rate * math.sqrt(max(p_line, 0.0) / self._p_nom) * dt
                     df = fill_scale if f + fill_scale < 1.0 else 1.0 - f
                     fill[i] = f + df
                     q_fill += df * self._v_fill / dt
@@ -178,11 +183,10 @@ class ClutchHydraulics:
         self.q_fill = q_fill
         # Line pressure: pump flow in, fill flow out, relief above the set pressure (implicit).
         q_net = self._q_pump_per_rad * abs(w_pump_shaft_rad_s) - q_fill
-        k = self._k_line * dt
-        p_set = self._p_nom
+        k = self._k_dt
         p_free = p_line + k * q_net
-        if p_free <= p_set:
+        if p_free <= self._p_nom:
             p_new = p_free
         else:
-            p_new = (p_line + k * (q_net + self._g_relief * p_set)) / (1.0 + k * self._g_relief)
+            p_new = (p_line + k * (q_net + self._q_relief_set)) / self._relief_den
         self.p_line = p_new if p_new > 0.0 else 0.0
