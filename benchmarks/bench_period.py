@@ -2,23 +2,28 @@
 
     python benchmarks/bench_period.py [--reps 5] [--dt 1e-3 5e-4] [--no-effects] [--no-replay]
 
-Everything is measured in this process, interleaved (the machine is shared and noisy: compare
-numbers of the same run only). For each timestep ``dt``:
+Everything is measured in this process, interleaved. The machine is shared: another process
+taking the core adds milliseconds to whatever was running, so wall times of whole runs are
+noisy. The per-period numbers therefore come from time stamps around every ``mj_step`` call
+(``mujoco.mj_step`` wrapped by :class:`StepTimer`), with the samples longer than
+:data:`OUTLIER_S` (preempted) left out. For each timestep ``dt``:
 
 * **bare**: ``mj_step(m, d, nstep=k)`` with frozen controls on the launch model in range 1
-  (CL1 and FOR holding, 120 N·m load), for as many periods and steps as the launch has;
-* **in-loop mj_step**: the launch (20 s, paper TCU, no effects) with ``mujoco.mj_step``
-  wrapped by a timer: the time MuJoCo spends in exactly the steps the loop takes;
-* **loop**: the same launch unwrapped, the loop's wall time (``meta["wall_time_s"]``: from the
-  first period to the stacked record; the build, the steady state and the result's assembly
-  are outside it) and the whole ``simulate`` call.
+  (CL1 and FOR holding, 120 N·m load), per period;
+* **in-loop mj_step**: the launch (20 s, paper TCU, no effects), mean duration of its
+  ``mj_step`` calls: MuJoCo's time in exactly the steps the loop takes (more solver
+  iterations than frozen stepping: the capacities and the stroke change every period);
+* **beyond mj_step**: the mean gap between the end of one ``mj_step`` call and the start of
+  the next, less the wrapper's own overhead (:func:`wrapper_overhead_s`): the loop's Python
+  work per period, the controller's share included; plus, listed separately, the loop's ends
+  (the record stacked into arrays after the last step) per period;
+* **walls**: the launch loop's wall time (``meta["wall_time_s"]``) and the whole
+  ``simulate`` call (build, steady state, loop, result), unwrapped.
 
-The **cost beyond mj_step** of one period is ``(loop − in-loop mj_step) / periods``; ``loop −
-bare`` is printed too (it also holds the difference between the launch's own steps and frozen
-ones: shifts add constraint rows). Each effect of :mod:`hmt_mj.effects` is then switched on
-alone with its defaults; its **extra cost** per period is its (loop − in-loop mj_step) less the
-nominal one, and the change of MuJoCo's own time (an effect that adds a spring or a damper
-makes ``mj_step`` dearer, not Python) is listed separately.
+Each effect of :mod:`hmt_mj.effects` is then switched on alone with its defaults; its
+**extra cost** per period is its mean gap less the nominal one (same repetition), and the
+change of MuJoCo's own time per step is listed separately (an effect that adds a spring or a
+damper makes ``mj_step`` dearer, not Python; a different trajectory changes it too).
 
 Last, the 2.65 s sub-shift replay (``hmt-mj replay /work/shared/bench/subshift-12-100nm``:
 ``replay`` plus ``compare``) is timed the same way, if the shared bench data is found.
@@ -48,28 +53,73 @@ LAUNCH_S = 20.0
 TARGET_BEYOND_US = 6.0
 
 
+OUTLIER_S = 200e-6
+"""A step or a gap between steps longer than this was preempted (the machine is shared: another
+process took the core); such samples are left out of the trimmed means."""
+
+
 class StepTimer:
-    """Wraps ``mujoco.mj_step`` while active and sums the time spent inside it."""
+    """Wraps ``mujoco.mj_step`` while active and time-stamps every call.
+
+    ``steps`` are the durations of the calls, ``gaps`` the times between the end of one call and
+    the start of the next: the loop's Python work of one period plus the wrapper's own call
+    overhead (:func:`wrapper_overhead_s`).
+    """
 
     def __init__(self) -> None:
-        self.total = 0.0
-        self.calls = 0
+        self.marks: list[float] = []
         self._orig = mujoco.mj_step
 
     def __enter__(self) -> StepTimer:
-        orig, pc = self._orig, time.perf_counter
+        orig, pc, marks = self._orig, time.perf_counter, self.marks
 
         def timed(m: Any, d: Any, nstep: int = 1) -> None:
             t0 = pc()
             orig(m, d, nstep)
-            self.total += pc() - t0
-            self.calls += 1
+            marks.append(t0)
+            marks.append(pc())
 
+        self._timed = timed
         mujoco.mj_step = timed
         return self
 
     def __exit__(self, *exc: object) -> None:
         mujoco.mj_step = self._orig
+
+    @property
+    def total(self) -> float:
+        """Time spent inside mj_step, s."""
+        mk = self.marks
+        return sum(mk[1::2]) - sum(mk[0::2])
+
+    def trimmed(self) -> tuple[float, float, float]:
+        """(mean step s, mean gap s, share of samples left out) without preempted samples."""
+        mk = self.marks
+        steps = [b - a for a, b in zip(mk[0::2], mk[1::2], strict=True)]
+        gaps = [b - a for a, b in zip(mk[1:-1:2], mk[2::2], strict=True)]
+        ks = [x for x in steps if x < OUTLIER_S]
+        kg = [x for x in gaps if x < OUTLIER_S]
+        out = 1.0 - (len(ks) + len(kg)) / (len(steps) + len(gaps))
+        return sum(ks) / len(ks), sum(kg) / len(kg), out
+
+
+def wrapper_overhead_s(n: int = 20000) -> float:
+    """What the wrapper adds to a gap: its call, two clock reads, two appends (median, s)."""
+    pc, marks = time.perf_counter, []
+
+    def nothing(m: Any, d: Any, nstep: int = 1) -> None:
+        return None
+
+    def timed(m: Any, d: Any, nstep: int = 1) -> None:
+        t0 = pc()
+        nothing(m, d, nstep)
+        marks.append(t0)
+        marks.append(pc())
+
+    for _ in range(n):
+        timed(None, None, 1)
+    gaps = sorted(b - a for a, b in zip(marks[1:-1:2], marks[2::2], strict=True))
+    return gaps[len(gaps) // 2]
 
 
 def bare(p: Params, n_periods: int) -> float:
@@ -90,32 +140,45 @@ def bare(p: Params, n_periods: int) -> float:
     return time.perf_counter() - t0
 
 
-def launch(p: Params, timed: bool) -> tuple[float, float, float, int]:
-    """The launch: (loop wall s, simulate() wall s, in-loop mj_step s or nan, periods)."""
+def launch(p: Params) -> dict[str, float]:
+    """The launch, unwrapped then wrapped; per period in µs and run walls in s."""
     t0 = time.perf_counter()
-    if timed:
-        with StepTimer() as st:
-            r = _launch_run(p, "launch-15kph-paper")
-        step_s = st.total
-    else:
-        r = _launch_run(p, "launch-15kph-paper")
-        step_s = float("nan")
+    r = _launch_run(p, "launch-15kph-paper")
     total = time.perf_counter() - t0
-    return r.meta["wall_time_s"], total, step_s, len(r.time_s) - 1
+    with StepTimer() as st:
+        r2 = _launch_run(p, "launch-15kph-paper")
+    n = len(r.time_s) - 1
+    step, gap, out = st.trimmed()
+    # the loop's wall time outside the stepping span: the first period's work before its step,
+    # the last period's and stacking the record into arrays
+    ends = r2.meta["wall_time_s"] - (st.marks[-1] - st.marks[0])
+    return {"loop_s": r.meta["wall_time_s"], "total_s": total, "step_us": step * 1e6,
+            "gap_us": gap * 1e6, "steps_total_s": st.total, "out": out, "n": n,
+            "wall_beyond_us": (r.meta["wall_time_s"] - st.total) / n * 1e6,
+            "ends_us": ends / n * 1e6}
 
 
-def replay_once(p: Params, run: Any) -> tuple[float, float]:
-    """The sub-shift replay as ``hmt-mj replay`` times it: (replay + compare s, loop wall s)."""
+def replay_once(p: Params, run: Any) -> dict[str, float]:
+    """The sub-shift replay as ``hmt-mj replay`` times it (replay + compare), and its loop."""
     from hmt_mj.replay import compare, replay
 
     t0 = time.perf_counter()
     res = replay(run, p)
     compare(run, res)
-    return time.perf_counter() - t0, res.meta["wall_time_s"]
+    total = time.perf_counter() - t0
+    with StepTimer() as st:
+        replay(run, p)
+    step, gap, _ = st.trimmed()
+    return {"total_s": total, "loop_s": res.meta["wall_time_s"], "steps_total_s": st.total,
+            "step_us": step * 1e6, "gap_us": gap * 1e6}
 
 
 def med(xs: list[float]) -> float:
     return statistics.median(xs)
+
+
+def _fmt(xs: list[float], f: str = ".2f") -> str:
+    return f"{med(xs):{f}} (min {min(xs):{f}})"
 
 
 def measure_dt(dt: float, reps: int, effects: list[str], run: Any) -> None:
@@ -124,69 +187,68 @@ def measure_dt(dt: float, reps: int, effects: list[str], run: Any) -> None:
     configs: dict[str, Params] = {"nominal": p}
     for e in effects:
         configs[e] = p.replace({"effects": {e: {"enabled": True}}})
-    launch(p, False)  # warm-up (imports, caches)
-    res: dict[str, dict[str, list[float]]] = {c: {"loop": [], "total": [], "step": [],
-                                                  "bare": []} for c in configs}
-    rep_res: dict[str, list[float]] = {"total": [], "loop": [], "step": []}
+    launch(p)  # warm-up (imports, caches)
+    over = wrapper_overhead_s() * 1e6
+    res: dict[str, list[dict[str, float]]] = {c: [] for c in configs}
+    bares: list[float] = []
+    reps_replay: list[dict[str, float]] = []
     failed: dict[str, str] = {}
-    n_per = 0
+    n = 0
     for _ in range(reps):
         for name, pc in configs.items():
             if name in failed:
                 continue
             try:
-                loop, total, _, n_per = launch(pc, False)
-                _, _, step_s, _ = launch(pc, True)
+                r = launch(pc)
             except Exception as exc:  # an effect that cannot run the launch: say so
                 failed[name] = f"{type(exc).__name__}: {exc}"
                 continue
-            r = res[name]
-            r["loop"].append(loop)
-            r["total"].append(total)
-            r["step"].append(step_s)
-            r["bare"].append(bare(p, n_per))
+            res[name].append(r)
+            n = int(r["n"])
+            if name == "nominal":
+                bares.append(bare(p, n) / n * 1e6)
         if run is not None:
-            tot, loop = replay_once(p, run)
-            with StepTimer() as st:
-                replay_once(p, run)
-            rep_res["total"].append(tot)
-            rep_res["loop"].append(loop)
-            rep_res["step"].append(st.total)
-    us = 1e6 / n_per
+            reps_replay.append(replay_once(p, run))
+
+    def col(name: str, key: str) -> list[float]:
+        return [r[key] for r in res[name]]
+
     nom = res["nominal"]
-    beyond = [(lo - st) * us for lo, st in zip(nom["loop"], nom["step"], strict=True)]
-    beyond_bare = [(lo - b) * us for lo, b in zip(nom["loop"], nom["bare"], strict=True)]
+    beyond = [r["gap_us"] - over for r in nom]
     print(f"\n== dt = {dt:g} s: {k} step(s) per {p.sim.plant_dt_s * 1e3:g} ms period, "
-          f"{n_per} periods, {reps} interleaved repetitions (medians; per-rep in brackets)")
-    print(f"bare mj_step (frozen, range 1) : {med(nom['bare']):.3f} s  "
-          f"{med(nom['bare']) * us:6.2f} µs/period")
-    print(f"in-loop mj_step (same steps)   : {med(nom['step']):.3f} s  "
-          f"{med(nom['step']) * us:6.2f} µs/period")
-    print(f"launch loop wall               : {med(nom['loop']):.3f} s  "
-          f"{med(nom['loop']) * us:6.2f} µs/period  (target <= 0.2 s)")
-    print(f"launch simulate() total        : {med(nom['total']):.3f} s")
-    print(f"beyond mj_step (loop − in-loop): {med(beyond):6.2f} µs/period "
-          f"[{', '.join(f'{b:.2f}' for b in beyond)}]  (target <= {TARGET_BEYOND_US:g})")
-    print(f"beyond bare    (loop − bare)   : {med(beyond_bare):6.2f} µs/period "
-          f"[{', '.join(f'{b:.2f}' for b in beyond_bare)}]")
+          f"{n} periods, {reps} interleaved repetitions: median (min)")
+    print(f"bare mj_step, frozen, range 1   : {_fmt(bares)} µs/period")
+    print(f"in-loop mj_step, the same steps : {_fmt(col('nominal', 'step_us'))} µs/period "
+          f"(trimmed mean of the calls)")
+    print(f"BEYOND mj_step, per period      : {_fmt(beyond)} µs  (trimmed mean of the gaps "
+          f"between steps less the timer's {over:.2f} µs; target <= {TARGET_BEYOND_US:g})")
+    print(f"  + the loop's ends (stacking the record), per period: "
+          f"{_fmt(col('nominal', 'ends_us'))} µs")
+    print(f"  wall-based: (loop − Σ steps)/n: {_fmt(col('nominal', 'wall_beyond_us'))} µs "
+          f"(includes preemptions and the ends)")
+    print(f"launch loop wall                : {_fmt(col('nominal', 'loop_s'), '.3f')} s "
+          f"(target <= 0.2 s); Σ mj_step in it {_fmt(col('nominal', 'steps_total_s'), '.3f')} s")
+    print(f"launch simulate() total         : {_fmt(col('nominal', 'total_s'), '.3f')} s "
+          f"(build, steady state, loop, result)")
     if len(configs) > 1:
-        print("effect (alone, defaults)   Python µs/period beyond nominal   mj_step µs/period "
-              "change   loop s")
-    for name, r in res.items():
+        print("effect alone (defaults)   Python µs/period beyond nominal   mj_step µs/step change")
+    for name in configs:
         if name == "nominal":
             continue
         if name in failed:
             print(f"  {name:24s} failed: {failed[name]}")
             continue
-        extra = [((lo - st) - (nlo - nst)) * us for lo, st, nlo, nst in
-                 zip(r["loop"], r["step"], nom["loop"], nom["step"], strict=True)]
-        dstep = [(st - nst) * us for st, nst in zip(r["step"], nom["step"], strict=True)]
-        print(f"  {name:24s} {med(extra):+8.2f} [{', '.join(f'{x:+.2f}' for x in extra)}]"
-              f"   {med(dstep):+8.2f}   {med(r['loop']):.3f}")
+        extra = [r["gap_us"] - q["gap_us"] for r, q in zip(res[name], nom, strict=True)]
+        dstep = [(r["step_us"] - q["step_us"]) / k for r, q in zip(res[name], nom, strict=True)]
+        print(f"  {name:24s} {med(extra):+6.2f} [{', '.join(f'{x:+.2f}' for x in extra)}]"
+              f"   {med(dstep):+6.2f}")
     if run is not None:
-        print(f"sub-shift replay ({run.name}): replay+compare {med(rep_res['total']) * 1e3:.1f} ms"
-              f" (target <= 30 ms), loop {med(rep_res['loop']) * 1e3:.1f} ms, in-loop mj_step "
-              f"{med(rep_res['step']) * 1e3:.1f} ms")
+        rr = reps_replay
+        print(f"sub-shift replay ({run.name}): replay+compare "
+              f"{_fmt([r['total_s'] * 1e3 for r in rr], '.1f')} ms (target <= 30 ms); loop "
+              f"{_fmt([r['loop_s'] * 1e3 for r in rr], '.1f')} ms; Σ mj_step "
+              f"{_fmt([r['steps_total_s'] * 1e3 for r in rr], '.1f')} ms; beyond mj_step "
+              f"{_fmt([r['gap_us'] - over for r in rr])} µs/period")
 
 
 def _bench_run() -> Any:
