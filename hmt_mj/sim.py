@@ -208,6 +208,8 @@ class _Recorder:
         k, kc = len(self.PERIOD), len(self.COMMAND)
         self.scalars = np.column_stack([col[key] for key in self.SCALARS]
                                        + [per[:, k:k + 2 * nc], cmd[:, kc:kc + nc]])
+        for rows in (self.qvel_rows, self.rows, self.tq_rows, self.cmd_rows):
+            rows.clear()
 
     @property
     def p_cl(self) -> np.ndarray:
@@ -399,9 +401,11 @@ def simulate(
         if i % 256 == 0:
             check_warnings(data)
             bank.check_rows()
+    # stack (and free) the rows before the collector is back: its first pass would otherwise
+    # walk every row list of the run (measured: 0.1 s after a 20 000-period run)
+    rec.stack()
     if gc_was_enabled:
         gc.enable()
-    rec.stack()
     check_warnings(data)
     wall_s = time.perf_counter() - t0_wall
     meta = dict(meta or {})
