@@ -23,6 +23,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from itertools import chain
 from typing import Any
 
 import mujoco
@@ -167,14 +168,21 @@ class Plant:
         self.bank = bank
 
 
+def _stack(rows: list[Sequence[float]]) -> np.ndarray:
+    """Rows of equal length as a 2-D float array (faster than ``np.array`` of the nested list)."""
+    k = len(rows[0]) if rows else 0
+    return np.fromiter(chain.from_iterable(rows), float, len(rows) * k).reshape(len(rows), k)
+
+
 class _Recorder:
-    """Rows appended during the run (a list append is cheaper than a numpy row write), stacked
-    into columns once it is over.
+    """The run's record: rows filled during the run, stacked into columns once it is over.
 
     What changes every period is appended every period (``rows``: the plant's scalars of
-    :attr:`PERIOD`, then per clutch pressure and capacity; ``qvel_rows``; ``tq_rows``); the
-    controller's command only when the controller runs (``cmd_rows``: :attr:`COMMAND`, then the
-    valves), and the bench's set points are known before the run (``inputs``).
+    :attr:`PERIOD`, then per clutch pressure and capacity; ``tq_rows``: a list append is cheaper
+    than a numpy row write) or copied into a preallocated array (``qvel``, through the flat
+    memoryview ``qvel_flat``: no float objects); the controller's command only when the
+    controller runs (``cmd_rows``: :attr:`COMMAND`, then the valves), and the bench's set points
+    are known before the run (``inputs``).
     """
 
     SCALARS = ("istroke", "u_stroke", "istroke_cmd", "p_hsu_pa", "p_line_pa", "tq_out_nm",
@@ -184,10 +192,11 @@ class _Recorder:
     COMMAND = ("u_stroke", "istroke_cmd", "ctrl_state", "range")
     INPUTS = ("tq_load_nm", "w_in_target_rad_s", "v_target_kmh")
 
-    def __init__(self, n: int, inputs: dict[str, np.ndarray]) -> None:
+    def __init__(self, n: int, nv: int, inputs: dict[str, np.ndarray]) -> None:
         self.n = n
         self.inputs = inputs
-        self.qvel_rows: list[list[float]] = []
+        self.qvel = np.empty((n, nv))
+        self.qvel_flat = memoryview(self.qvel.reshape(-1))
         self.rows: list[tuple[float, ...]] = []
         self.tq_rows: list[list[float]] = []
         self.cmd_rows: list[tuple[float, ...]] = []
@@ -195,20 +204,22 @@ class _Recorder:
         """Plant periods per command row."""
 
     def stack(self) -> None:
-        """Turn the rows into arrays once the run is over (the columns of :attr:`scalars`:
-        :attr:`SCALARS`, then per clutch pressure, capacity, valve command)."""
+        """Turn the rows into arrays once the run is over.
+
+        The columns of :attr:`scalars`: :attr:`SCALARS`, then per clutch pressure, capacity,
+        valve command.
+        """
         n, nc = self.n, len(CLUTCHES)
-        self.qvel = np.array(self.qvel_rows)
-        self.tq_cl = np.array(self.tq_rows)
-        per = np.array(self.rows)
-        cmd = np.repeat(np.array(self.cmd_rows, dtype=float), self.n_ctrl, axis=0)[:n]
+        self.tq_cl = _stack(self.tq_rows)
+        per = _stack(self.rows)
+        cmd = np.repeat(_stack(self.cmd_rows), self.n_ctrl, axis=0)[:n]
         col = {k: per[:, j] for j, k in enumerate(self.PERIOD)}
         col.update({k: cmd[:, j] for j, k in enumerate(self.COMMAND)})
         col.update(self.inputs)
         k, kc = len(self.PERIOD), len(self.COMMAND)
         self.scalars = np.column_stack([col[key] for key in self.SCALARS]
                                        + [per[:, k:k + 2 * nc], cmd[:, kc:kc + nc]])
-        for rows in (self.qvel_rows, self.rows, self.tq_rows, self.cmd_rows):
+        for rows in (self.rows, self.tq_rows, self.cmd_rows):
             rows.clear()
 
     @property
@@ -312,7 +323,7 @@ def simulate(
     swash, hyd, hsu = plant.swash, plant.hyd, plant.hsu
     controller.reset()
     obs = Observation()
-    rec = _Recorder(n, {"tq_load_nm": load_set, "w_in_target_rad_s": w_in_set,
+    rec = _Recorder(n, m.nv, {"tq_load_nm": load_set, "w_in_target_rad_s": w_in_set,
                         "v_target_kmh": v_target})
     rec.n_ctrl = n_ctrl
     ids = hm.ids
@@ -339,14 +350,15 @@ def simulate(
     bank_write, ctl_step = bank.write, controller.step
     l_set, v_set = load_set.tolist(), v_target.tolist()
     w_next, l_next = w_in_set[1:].tolist(), load_set[1:].tolist()
-    qv_rows, rows, tq_rows, cmd_rows = rec.qvel_rows, rec.rows, rec.tq_rows, rec.cmd_rows
+    rows, tq_rows, cmd_rows = rec.rows, rec.tq_rows, rec.cmd_rows
+    qv, qv_rec, nv = memoryview(qvel), rec.qvel_flat, m.nv
     p_cl = hyd.p
     half_dt = 0.5 * dt
     gc_was_enabled = gc.isenabled()
     gc.disable()  # the row lists only grow; collecting them every few thousand appends costs
     for i in range(n):
         t = i * plant_dt
-        qv = qvel.tolist()  # plain floats from here on (numpy scalars cost 5x per operation)
+        # plain floats from here on (numpy scalars cost 5x per operation): memoryview items
         w_in = qv[d_in]
         p_hsu = pressure(data)
         tq_in = act_force[act_drive]
@@ -368,7 +380,7 @@ def simulate(
             # the command holds until the next call: one row per call
             cmd_rows.append((cmd.u_stroke, cmd.istroke_cmd, cmd.state, cmd.range, *cmd.valves))
         # record the state at t (before advancing)
-        qv_rows.append(qv)
+        qv_rec[i * nv:(i + 1) * nv] = qv
         rows.append((swash.x, p_hsu, hyd.p_line, tq_out, tq_in, *p_cl, *cap))
         tq_rows.append(tq_cl)
         if i == n - 1:
