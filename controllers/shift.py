@@ -155,13 +155,14 @@ class SubShiftSequencer:
             self.state = DRIVE
             self.range = self.target
             ev.append("stroke_hold_end")
+        if self.state == FILL:
+            on: tuple[int, ...] = (self.range, self.target)
+        elif self.state == RELEASE:
+            on = (self.target,)
+        else:
+            on = (self.range,)
         for k in (1, 2, 3, 4):
-            on = k == self.range
-            if self.state == FILL:
-                on = k in (self.range, self.target)
-            elif self.state == RELEASE:
-                on = k == self.target
-            valves[k - 1] = 1 if on else 0
+            valves[k - 1] = 1 if k in on else 0
         return ev
 
     @property
@@ -306,6 +307,8 @@ class LaunchTcu:
                  max_jerk_kmh_s2: float = 3.0, speed_gain_1_s: float = 4.0,
                  min_dwell_s: float = 1.0) -> None:
         self.p = params
+        self._vehicle = params.vehicle
+        self._r_tire = params.vehicle.tire_radius_m  # read every call: one attribute, not three
         self.seq = SubShiftSequencer(ShiftTiming.from_params(params), delay)
         self.stroke = stroke
         self.period_s = stroke.period_s
@@ -334,13 +337,12 @@ class LaunchTcu:
 
     # -- kinematics helpers ------------------------------------------------------------------
     def _kmh(self, sr: float, w_in: float) -> float:
-        v = self.p.vehicle
-        return sr * w_in * v.tire_radius_m * 3.6
+        return sr * w_in * self._r_tire * 3.6
 
     def stroke_for_speed(self, v_kmh: float, rng: int, w_in: float) -> float:
         """The stroke that gives vehicle speed ``v_kmh`` in range ``rng`` at input ``w_in``."""
         sr0, dsr = self._sr_line[rng]
-        sr = v_kmh / (w_in * self.p.vehicle.tire_radius_m * 3.6)
+        sr = v_kmh / (w_in * self._r_tire * 3.6)
         return (sr - sr0) / dsr
 
     def sync_speed_kmh(self, lower: int, w_in: float) -> float:
@@ -401,7 +403,7 @@ class LaunchTcu:
         seq = self.seq
         w_in = max(obs.w_in_rad_s, 1.0)
         v_target = obs.v_target_kmh
-        v_now = self.p.vehicle.speed_kmh(obs.w_out_rad_s)
+        v_now = self._vehicle.speed_kmh(obs.w_out_rad_s)
         for ev in seq.update(t_s, self._cmd.valves, self.period_s):
             self.events.append({"t_s": t_s, "kind": ev, "text": ev.replace("_", " ")})
         if seq.state == DRIVE:
@@ -428,7 +430,7 @@ class LaunchTcu:
         else:
             k = seq.range
             sr0, dsr = self._sr_line[k]
-            dv_ds = dsr * w_in * self.p.vehicle.tire_radius_m * 3.6  # km/h per unit stroke
+            dv_ds = dsr * w_in * self._r_tire * 3.6  # km/h per unit stroke
             if math.isnan(self._v_ref):
                 self._v_ref, self._a_ref = v_now, 0.0
             # speed reference: follows the target with bounded acceleration and jerk
