@@ -313,12 +313,16 @@ def simulate(
 
     bank = FastClutches(m, data, CLUTCHES)
     bank.write(hyd.cap)
-    from hmt_mj.effects import from_params
+    from hmt_mj.effects import Effect, from_params
 
     effects = from_params(p.effects)
     plant = Plant(hm, data, swash, hyd, hsu, bank)
     for e in effects:
         e.attach(plant)
+    # each hook of the effects that implement it (the base class's are no-ops: not called)
+    before_plant, before_step, after_step = (
+        [getattr(e, h) for e in effects if getattr(type(e), h) is not getattr(Effect, h)]
+        for h in ("before_plant", "before_step", "after_step"))
     # an effect may wrap a plant stage (a rate-limited swash plate, a sagging supply)
     swash, hyd, hsu = plant.swash, plant.hyd, plant.hsu
     controller.reset()
@@ -388,23 +392,23 @@ def simulate(
         # advance the plant over [t, t + plant_dt]
         t1 = t + plant_dt
         pcmd = cmd
-        if effects:
+        if before_plant:
             pcmd = _copy_command(cmd)
-            for e in effects:
-                e.before_plant(t, plant, pcmd)
+            for hook in before_plant:
+                hook(t, plant, pcmd)
             if pcmd.valves != cmd.valves:
                 hyd_command(t, pcmd.valves)
         set_stroke(data, swash_step(pcmd.u_stroke))
         hyd_step(t1, w_in)
-        for e in effects:
-            e.before_step(t, plant)
+        for hook in before_step:
+            hook(t, plant)
         bank_write(cap)
         ctrl[act_drive] = w_next[i]
         ctrl[act_dyno] = l_next[i]
         mstep(m, data, n_sub)
         tq_cl = bank_read()  # the clutch torques of the step just taken
-        for e in effects:
-            e.after_step(t1, plant)
+        for hook in after_step:
+            hook(t1, plant)
         tq_out = j_veh * qacc[d_veh] + l_next[i]
         if abs(data.time - t1) > half_dt:
             check_warnings(data)
