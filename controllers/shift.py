@@ -330,6 +330,9 @@ class LaunchTcu:
                              float(speed_ratio(params, 1.0, k) - speed_ratio(params, 0.0, k)))
                          for k in (1, 2, 3, 4)}
         self._s_zero = zero_stroke_odd(params)
+        # speed ratio at each synchronous point (sync_speed_kmh runs every TCU period)
+        self._sync_sr = {k: self._sr_line[k][0] + self._sr_line[k][1] * self._sync[(k, k + 1)]
+                         for k in (1, 2, 3)}
         self._g = g
         self._j_veh = params.vehicle.inertia_at_output_kgm2
         self._kappa = {k: hsu_pressure_per_output_torque(params, k) for k in (1, 2, 3, 4)}
@@ -347,9 +350,7 @@ class LaunchTcu:
 
     def sync_speed_kmh(self, lower: int, w_in: float) -> float:
         """Vehicle speed at the lower→lower+1 synchronous point, km/h."""
-        s = self._sync[(lower, lower + 1)]
-        sr0, dsr = self._sr_line[lower]
-        return self._kmh(sr0 + dsr * s, w_in)
+        return self._kmh(self._sync_sr[lower], w_in)
 
     def sync_point(self, lower: int, obs: Observation, k_from: int | None = None) -> float:
         """The synchronous stroke of shift lower↔lower+1, leakage-corrected if enabled."""

@@ -90,8 +90,9 @@ class SwashPlate:
             self._u_in = u
             self.y = self._stream.step(u)
         y = self.y
-        a, b = self._a, self._b
+        (a0, a1, a2, a3), (b0, b1) = self._a, self._b
         x, v = self.x, self.v
-        self.x = a[0] * x + a[1] * v + b[0] * y
-        self.v = a[2] * x + a[3] * v + b[1] * y
-        return self.x
+        x_new = a0 * x + a1 * v + b0 * y
+        self.x = x_new
+        self.v = a2 * x + a3 * v + b1 * y
+        return x_new
