@@ -330,6 +330,7 @@ class LaunchTcu:
                              float(speed_ratio(params, 1.0, k) - speed_ratio(params, 0.0, k)))
                          for k in (1, 2, 3, 4)}
         self._s_zero = zero_stroke_odd(params)
+        self._spans: dict[tuple[int, int], tuple[float, float]] = {}  # see _span
         # speed ratio at each synchronous point (sync_speed_kmh runs every TCU period)
         self._sync_sr = {k: self._sr_line[k][0] + self._sr_line[k][1] * self._sync[(k, k + 1)]
                          for k in (1, 2, 3)}
@@ -464,6 +465,9 @@ class LaunchTcu:
 
     def _span(self, k: int, obs: Observation) -> tuple[float, float]:
         """Stroke limits of range ``k``: its shift points (and the zero-speed stroke)."""
+        key = (k, self.max_range)
+        if not self.leakage_correction and key in self._spans:
+            return self._spans[key]  # fixed shift points: the same span every period
         pts = []
         if k > 1:
             pts.append(self.sync_point(k - 1, obs))
@@ -473,7 +477,10 @@ class LaunchTcu:
             pts.append(self._s_zero)
         if k == 4 or (k == self.max_range and k > 1):
             pts.append(1.0 if k in (2, 4) else -1.0)
-        return (min(pts), max(pts))
+        span = (min(pts), max(pts))
+        if not self.leakage_correction:
+            self._spans[key] = span
+        return span
 
     def _begin(self, t_s: float, k_from: int, k_to: int, obs: Observation) -> None:
         lower = min(k_from, k_to)

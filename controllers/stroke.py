@@ -158,10 +158,10 @@ class StrokeControl:
         self._ref_prev = istroke_cmd
         lim = self.v_max
         ref_ff = -lim if ref_ff < -lim else (lim if ref_ff > lim else ref_ff)
-        a, b = self._servo
+        (a0, a1, a2, a3), (b0, b1) = self._servo
         xm, vm = self._xm, self._vm
-        self._xm = a[0] * xm + a[1] * vm + b[0] * ref_ff
-        self._vm = a[2] * xm + a[3] * vm + b[1] * ref_ff
+        self._xm = a0 * xm + a1 * vm + b0 * ref_ff
+        self._vm = a2 * xm + a3 * vm + b1 * ref_ff
         e = xm - istroke
         v_unsat = ref_ff + self.kp * e + self.integ
         # Conditional integration: integrate only when not pushing further into a limit.
