@@ -126,26 +126,49 @@ class ReplayTcu:
                 cols.append(np.asarray(run[name]).round().astype(int))
             else:
                 cols.append(np.full(n, int(initial_valves[k]), dtype=int))
-        self._valves = [list(map(int, row)) for row in np.column_stack(cols)]
+        # one list per run of equal valve rows, and its range (the highest range valve on): the
+        # playback hands a new valve list to the plant only where the valves change
+        self._valves: list[list[int]] = []
+        self._range: list[int] = []
+        for row in np.column_stack(cols).tolist():
+            if not self._valves or row != self._valves[-1]:
+                rng = 0
+                for k in range(4):
+                    if row[k]:
+                        rng = k + 1
+                self._valves.append(row)
+                self._range.append(rng)
+            else:
+                self._valves.append(self._valves[-1])
+                self._range.append(self._range[-1])
         self.events: list[dict[str, Any]] = []
-        self._cmd = Command()
+        self.reset()
 
     def reset(self) -> None:
         """Nothing to reset: the playback is a pure function of time."""
         self._cmd = Command()
+        self._row: list[int] | None = None
+        self._i = 0
 
     def step(self, t_s: float, obs: Observation) -> Command:
         """Return the run's commands at ``t_s`` (ZOH)."""
-        i = max(bisect.bisect_right(self._t, t_s + 1e-9) - 1, 0)
+        # the sample at t_s: the last with t <= t_s (calls go forward: look from the last one)
+        t, i, x = self._t, self._i, t_s + 1e-9
+        if t[i] <= x and (i + 1 == len(t) or t[i + 1] > x):
+            pass
+        elif i + 2 < len(t) and t[i + 1] <= x < t[i + 2]:
+            i += 1
+        else:
+            i = max(bisect.bisect_right(t, x) - 1, 0)
+        self._i = i
         c = self._cmd
         c.u_stroke = self._u[i]
-        c.valves = list(self._valves[i])
         c.istroke_cmd = self._istroke_cmd[i]
-        rng = 0
-        for k in range(4):
-            if c.valves[k]:
-                rng = k + 1
-        c.range = rng
+        row = self._valves[i]
+        if row is not self._row:
+            self._row = row
+            c.valves = list(row)
+            c.range = self._range[i]
         return c
 
 
