@@ -142,9 +142,9 @@ def bare(p: Params, n_periods: int) -> float:
 
 def launch(p: Params) -> dict[str, float]:
     """The launch, unwrapped then wrapped; per period in µs and run walls in s."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     r = _launch_run(p, "launch-15kph-paper")
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.thread_time() - c0
     with StepTimer() as st:
         r2 = _launch_run(p, "launch-15kph-paper")
     n = len(r.time_s) - 1
@@ -152,7 +152,8 @@ def launch(p: Params) -> dict[str, float]:
     # the loop's wall time outside the stepping span: the first period's work before its step,
     # the last period's and stacking the record into arrays
     ends = r2.meta["wall_time_s"] - (st.marks[-1] - st.marks[0])
-    return {"loop_s": r.meta["wall_time_s"], "total_s": total, "step_us": step * 1e6,
+    return {"loop_s": r.meta["wall_time_s"], "total_s": total, "cpu_s": cpu,
+            "step_us": step * 1e6,
             "gap_us": gap * 1e6, "steps_total_s": st.total, "out": out, "n": n,
             "wall_beyond_us": (r.meta["wall_time_s"] - st.total) / n * 1e6,
             "ends_us": ends / n * 1e6}
@@ -162,15 +163,16 @@ def replay_once(p: Params, run: Any) -> dict[str, float]:
     """The sub-shift replay as ``hmt-mj replay`` times it (replay + compare), and its loop."""
     from hmt_mj.replay import compare, replay
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     res = replay(run, p)
     compare(run, res)
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.thread_time() - c0
     with StepTimer() as st:
         replay(run, p)
     step, gap, _ = st.trimmed()
-    return {"total_s": total, "loop_s": res.meta["wall_time_s"], "steps_total_s": st.total,
-            "step_us": step * 1e6, "gap_us": gap * 1e6}
+    return {"total_s": total, "cpu_s": cpu, "loop_s": res.meta["wall_time_s"],
+            "steps_total_s": st.total, "step_us": step * 1e6, "gap_us": gap * 1e6,
+            "n": len(st.marks) // 2}
 
 
 def med(xs: list[float]) -> float:
@@ -215,6 +217,8 @@ def measure_dt(dt: float, reps: int, effects: list[str], run: Any) -> None:
 
     nom = res["nominal"]
     beyond = [r["gap_us"] - over for r in nom]
+    # the loop's wall time without preemptions: steps, gaps (less the timer) and ends
+    loop_clean = [(r["step_us"] + r["gap_us"] - over + r["ends_us"]) * n * 1e-6 for r in nom]
     print(f"\n== dt = {dt:g} s: {k} step(s) per {p.sim.plant_dt_s * 1e3:g} ms period, "
           f"{n} periods, {reps} interleaved repetitions: median (min)")
     print(f"bare mj_step, frozen, range 1   : {_fmt(bares)} µs/period")
@@ -228,8 +232,10 @@ def measure_dt(dt: float, reps: int, effects: list[str], run: Any) -> None:
           f"(includes preemptions and the ends)")
     print(f"launch loop wall                : {_fmt(col('nominal', 'loop_s'), '.3f')} s "
           f"(target <= 0.2 s); Σ mj_step in it {_fmt(col('nominal', 'steps_total_s'), '.3f')} s")
-    print(f"launch simulate() total         : {_fmt(col('nominal', 'total_s'), '.3f')} s "
-          f"(build, steady state, loop, result)")
+    print(f"launch loop, preemptions removed: {_fmt(loop_clean, '.3f')} s "
+          f"(n × (step + beyond) + ends)")
+    print(f"launch simulate() total         : {_fmt(col('nominal', 'total_s'), '.3f')} s wall, "
+          f"{_fmt(col('nominal', 'cpu_s'), '.3f')} s CPU (build, steady state, loop, result)")
     if len(configs) > 1:
         print("effect alone (defaults)   Python µs/period beyond nominal   mj_step µs/step change")
     for name in configs:
@@ -244,11 +250,12 @@ def measure_dt(dt: float, reps: int, effects: list[str], run: Any) -> None:
               f"   {med(dstep):+6.2f}")
     if run is not None:
         rr = reps_replay
-        print(f"sub-shift replay ({run.name}): replay+compare "
-              f"{_fmt([r['total_s'] * 1e3 for r in rr], '.1f')} ms (target <= 30 ms); loop "
-              f"{_fmt([r['loop_s'] * 1e3 for r in rr], '.1f')} ms; Σ mj_step "
-              f"{_fmt([r['steps_total_s'] * 1e3 for r in rr], '.1f')} ms; beyond mj_step "
-              f"{_fmt([r['gap_us'] - over for r in rr])} µs/period")
+        print(f"sub-shift replay ({run.name}, {int(rr[0]['n'])} periods): replay+compare "
+              f"{_fmt([r['total_s'] * 1e3 for r in rr], '.1f')} ms wall, "
+              f"{_fmt([r['cpu_s'] * 1e3 for r in rr], '.1f')} ms CPU (target <= 30 ms)")
+        print(f"  loop {_fmt([r['loop_s'] * 1e3 for r in rr], '.1f')} ms wall; mj_step "
+              f"{_fmt([r['step_us'] for r in rr])} µs/period, beyond mj_step "
+              f"{_fmt([r['gap_us'] - over for r in rr])} µs/period (TCU playback at 1 kHz)")
 
 
 def _bench_run() -> Any:
