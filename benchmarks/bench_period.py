@@ -122,6 +122,73 @@ def wrapper_overhead_s(n: int = 20000) -> float:
     return gaps[len(gaps) // 2]
 
 
+class HookTimer:
+    """Times, while active, the per-period code of one effect: its hooks (``before_plant``,
+    ``before_step``, ``after_step``, ``measure``) and, for an effect that wraps the swash plate,
+    the wrapper's ``step`` less the plate's own.
+
+    ``per_period_s()`` is the trimmed mean over the calls of each hook, summed over the hooks
+    (a hook runs once per period), less the wrapper's overhead per call; ``measure`` (once per
+    run, after it) is reported per period of the run.
+    """
+
+    HOOKS = ("before_plant", "before_step", "after_step")
+
+    def __init__(self, name: str) -> None:
+        from hmt_mj.effects import Effect, effect_class
+
+        self.cls = effect_class(name)
+        self.base = Effect
+        self.calls: dict[str, list[float]] = {}
+        self._saved: list[tuple[type, str, Any]] = []
+
+    def _wrap(self, owner: type, attr: str, key: str) -> None:
+        orig = owner.__dict__[attr]
+        pc, xs = time.perf_counter, self.calls.setdefault(key, [])
+
+        def timed(*a: Any) -> Any:
+            t0 = pc()
+            out = orig(*a)
+            xs.append(pc() - t0)
+            return out
+
+        self._saved.append((owner, attr, orig))
+        setattr(owner, attr, timed)
+
+    def __enter__(self) -> HookTimer:
+        for h in (*self.HOOKS, "measure"):
+            if getattr(self.cls, h) is not getattr(self.base, h):
+                self._wrap(self.cls, h, h)
+        if self.cls.name == "swash_rate_limit":
+            from hmt_mj.effects.swash_rate_limit import RateLimitedSwash
+            from hmt_mj.swash import SwashPlate
+
+            self._wrap(RateLimitedSwash, "step", "wrapper")
+            self._wrap(SwashPlate, "step", "plate")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for owner, attr, orig in reversed(self._saved):
+            setattr(owner, attr, orig)
+
+    def per_period_s(self, n: int, over_s: float) -> tuple[float, float]:
+        """(hooks and wrapper per period, ``measure`` per period), s."""
+
+        def mean(xs: list[float]) -> float:
+            kept = [x for x in xs if x < OUTLIER_S]
+            return sum(kept) / len(kept) if kept else 0.0
+
+        per = 0.0
+        for key, xs in self.calls.items():
+            if key in self.HOOKS:
+                per += mean(xs) - over_s
+        if "wrapper" in self.calls:
+            # the plate's own step (with its timer) runs inside the wrapper's
+            per += mean(self.calls["wrapper"]) - mean(self.calls["plate"]) - 2 * over_s
+        measure = sum(self.calls.get("measure", [])) / n
+        return per, measure
+
+
 def bare(p: Params, n_periods: int) -> float:
     """Bare ``mj_step(nstep=k)`` on the launch model in range 1, controls frozen: wall s."""
     hm = build_model(p)
@@ -205,10 +272,15 @@ def measure_dt(dt: float, reps: int, effects: list[str], run: Any) -> None:
             except Exception as exc:  # an effect that cannot run the launch: say so
                 failed[name] = f"{type(exc).__name__}: {exc}"
                 continue
-            res[name].append(r)
             n = int(r["n"])
             if name == "nominal":
                 bares.append(bare(p, n) / n * 1e6)
+            else:
+                with HookTimer(name) as ht:
+                    _launch_run(pc, "launch-15kph-paper")
+                own, meas = ht.per_period_s(n, over * 1e-6)
+                r["own_us"], r["measure_us"] = own * 1e6, meas * 1e6
+            res[name].append(r)
         if run is not None:
             reps_replay.append(replay_once(p, run))
 
@@ -237,7 +309,9 @@ def measure_dt(dt: float, reps: int, effects: list[str], run: Any) -> None:
     print(f"launch simulate() total         : {_fmt(col('nominal', 'total_s'), '.3f')} s wall, "
           f"{_fmt(col('nominal', 'cpu_s'), '.3f')} s CPU (build, steady state, loop, result)")
     if len(configs) > 1:
-        print("effect alone (defaults)   Python µs/period beyond nominal   mj_step µs/step change")
+        print("effect alone (defaults): its own code per period (hooks, wrapper; µs) | after "
+              "the run (measure, per period) | loop gaps beyond nominal (noisier) | mj_step "
+              "change per step (µs)")
     for name in configs:
         if name == "nominal":
             continue
@@ -246,8 +320,9 @@ def measure_dt(dt: float, reps: int, effects: list[str], run: Any) -> None:
             continue
         extra = [r["gap_us"] - q["gap_us"] for r, q in zip(res[name], nom, strict=True)]
         dstep = [(r["step_us"] - q["step_us"]) / k for r, q in zip(res[name], nom, strict=True)]
-        print(f"  {name:24s} {med(extra):+6.2f} [{', '.join(f'{x:+.2f}' for x in extra)}]"
-              f"   {med(dstep):+6.2f}")
+        own, meas = col(name, "own_us"), col(name, "measure_us")
+        print(f"  {name:22s} {_fmt(own)} | {med(meas):.2f} | {med(extra):+.2f} "
+              f"[{', '.join(f'{x:+.2f}' for x in extra)}] | {med(dstep):+.2f}")
     if run is not None:
         rr = reps_replay
         print(f"sub-shift replay ({run.name}, {int(rr[0]['n'])} periods): replay+compare "

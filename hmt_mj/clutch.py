@@ -473,6 +473,7 @@ class FastClutches:
         self._t0 = tids[0]
         self._fl = model.tendon_frictionloss[tids[0]:tids[0] + len(tids)]
         self._flv = memoryview(self._fl)  # item writes from plain floats, no numpy conversion
+        self._ten_vel = memoryview(data.ten_velocity)
         # friction rows come in tendon order, one per tendon with a capacity > 0; the model's
         # only friction losses must be the clutches' (checked at the first read)
         if np.any(model.dof_frictionloss > 0.0) or np.count_nonzero(
@@ -534,7 +535,7 @@ class FastClutches:
         The slip is the tendon velocity of the last step; "locked" means the friction row was
         not saturated.
         """
-        slip = float(self._data.ten_velocity[self._t0 + i])
+        slip = self._ten_vel[self._t0 + i]
         f = self.torque[i]
-        cap = float(self._fl[i])
+        cap = self._flv[i]
         return slip, f, cap > 0.0 and abs(f) < (1.0 - 1e-6) * cap

@@ -83,16 +83,17 @@ class GearBacklash(Effect):
         self._c = 2.0 * self.p.contact_damping_ratio * math.sqrt(
             self.p.contact_stiffness_nm_rad * jv)
         self._t = self.coupling.tendon
-        self._ls = plant.model.tendon_lengthspring[self._t]
-        self._len = plant.data.ten_length
-        self._damp = plant.model.tendon_damping
+        # memoryviews: items read as plain floats (the dead band is fixed during the run)
+        self._ls = memoryview(plant.model.tendon_lengthspring[self._t])
+        self._len = memoryview(plant.data.ten_length)
+        self._damp = memoryview(plant.model.tendon_damping)
         self._contact: bool | None = None
         self.before_step(0.0, plant)
 
     def before_step(self, t_s: float, plant: Any) -> None:
         """Contact damping on while the flanks touch, off in the gap."""
         length = self._len[self._t]
-        contact = bool(length < self._ls[0] or length > self._ls[1])
+        contact = length < self._ls[0] or length > self._ls[1]
         if contact is not self._contact:
             self._contact = contact
             self._damp[self._t] = self._c if contact else 0.0

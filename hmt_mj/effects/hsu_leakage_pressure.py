@@ -76,7 +76,7 @@ class HsuLeakagePressure(Effect):
     def attach(self, plant: Any) -> None:
         """Keep the nominal damping 1/C_L0 of the leak joint (restored into the model here)."""
         self._dof = plant.ids.leak_dof
-        self._damp = plant.model.dof_damping
+        self._damp = memoryview(plant.model.dof_damping)  # written every period from a float
         # the model may be reused: start from the nominal value, not from the last run's
         cl0 = plant.params.hsu.leakage_m3_s_pa
         self._b0 = 1.0 / (cl0 * 1e12) if cl0 > 0.0 else 0.0  # MPa·s/cm³ = 1/(C_L in cm³/s/MPa)

@@ -102,7 +102,7 @@ class LineSag(Effect):
         self._q_max = self.p.supply_flow_m3_s
         self._q_per_rad = sup.pump_disp_m3_rad
         self._d_in = plant.ids.dof["input"]
-        self._qvel = plant.data.qvel
+        self._qvel = memoryview(plant.data.qvel)  # items are plain floats
         self._v_rem = 0.0  # circuit A volume still to fill, m³
         self._on = [bool(hyd.spool[i] and hyd.clamped[i]) for i in range(hyd.n)]
         q0 = min(self._q_per_rad * abs(float(self._qvel[self._d_in])), self._q_max)
@@ -117,11 +117,12 @@ class LineSag(Effect):
         spool, clamped = hyd.spool, hyd.clamped
         for i in range(hyd.n):
             now = bool(spool[i] and clamped[i])
-            if now and not on[i]:
-                self._v_rem = self.p.lube_fill_volume_m3  # kissing point: circuit A opens
-            on[i] = now
+            if now is not on[i]:
+                if now:
+                    self._v_rem = self.p.lube_fill_volume_m3  # kissing point: circuit A opens
+                on[i] = now
         k, g = self._k, self._g
-        q_in = min(self._q_per_rad * abs(float(self._qvel[self._d_in])), self._q_max)
+        q_in = min(self._q_per_rad * abs(self._qvel[self._d_in]), self._q_max)
         p0 = self._p  # this line's state (hyd.step has just advanced its own, discarded)
         base = p0 + k * (q_in - hyd.q_fill)
         num, den = base, 1.0
