@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import gc
 import math
+import struct
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -175,14 +176,15 @@ def _stack(rows: list[Sequence[float]]) -> np.ndarray:
 
 
 class _Recorder:
-    """The run's record: rows filled during the run, stacked into columns once it is over.
+    """The run's record: filled period by period, turned into columns once the run is over.
 
-    What changes every period is appended every period (``rows``: the plant's scalars of
-    :attr:`PERIOD`, then per clutch pressure and capacity; ``tq_rows``: a list append is cheaper
-    than a numpy row write) or copied into a preallocated array (``qvel``, through the flat
-    memoryview ``qvel_flat``: no float objects); the controller's command only when the
-    controller runs (``cmd_rows``: :attr:`COMMAND`, then the valves), and the bench's set points
-    are known before the run (``inputs``).
+    What changes every period is written every period into preallocated arrays, without float
+    objects: the shaft speeds (``qvel``) copied as a memoryview slice, the plant's scalars of
+    :attr:`PERIOD` then per clutch pressure and capacity (``per``) and the clutch torques
+    (``tq_cl``) packed with a :class:`struct.Struct` (one C call per row: as cheap as
+    appending a tuple, and nothing to convert or free after the run). The controller's command
+    is appended only when the controller runs (``cmd_rows``: :attr:`COMMAND`, then the valves)
+    and the bench's set points are known before the run (``inputs``).
     """
 
     SCALARS = ("istroke", "u_stroke", "istroke_cmd", "p_hsu_pa", "p_line_pa", "tq_out_nm",
@@ -193,25 +195,29 @@ class _Recorder:
     INPUTS = ("tq_load_nm", "w_in_target_rad_s", "v_target_kmh")
 
     def __init__(self, n: int, nv: int, inputs: dict[str, np.ndarray]) -> None:
+        nc = len(CLUTCHES)
         self.n = n
         self.inputs = inputs
         self.qvel = np.empty((n, nv))
         self.qvel_flat = memoryview(self.qvel.reshape(-1))
-        self.rows: list[tuple[float, ...]] = []
-        self.tq_rows: list[list[float]] = []
+        self.per = np.empty((n, len(self.PERIOD) + 2 * nc))
+        self.per_row = struct.Struct(f"{self.per.shape[1]}d")
+        """``per_row.pack_into(per_bytes, i * per_row.size, *values)`` writes row ``i``."""
+        self.per_bytes = memoryview(self.per).cast("B")
+        self.tq_cl = np.empty((n, nc))
+        self.tq_row = struct.Struct(f"{nc}d")
+        self.tq_bytes = memoryview(self.tq_cl).cast("B")
         self.cmd_rows: list[tuple[float, ...]] = []
         self.n_ctrl = 1
         """Plant periods per command row."""
 
     def stack(self) -> None:
-        """Turn the rows into arrays once the run is over.
+        """Turn the record into the columns of :attr:`scalars` once the run is over.
 
-        The columns of :attr:`scalars`: :attr:`SCALARS`, then per clutch pressure, capacity,
-        valve command.
+        The columns: :attr:`SCALARS`, then per clutch pressure, capacity, valve command.
         """
         n, nc = self.n, len(CLUTCHES)
-        self.tq_cl = _stack(self.tq_rows)
-        per = _stack(self.rows)
+        per = self.per
         cmd = np.repeat(_stack(self.cmd_rows), self.n_ctrl, axis=0)[:n]
         col = {k: per[:, j] for j, k in enumerate(self.PERIOD)}
         col.update({k: cmd[:, j] for j, k in enumerate(self.COMMAND)})
@@ -219,8 +225,7 @@ class _Recorder:
         k, kc = len(self.PERIOD), len(self.COMMAND)
         self.scalars = np.column_stack([col[key] for key in self.SCALARS]
                                        + [per[:, k:k + 2 * nc], cmd[:, kc:kc + nc]])
-        for rows in (self.rows, self.tq_rows, self.cmd_rows):
-            rows.clear()
+        self.cmd_rows.clear()
 
     @property
     def p_cl(self) -> np.ndarray:
@@ -354,8 +359,10 @@ def simulate(
     bank_write, ctl_step = bank.write, controller.step
     l_set, v_set = load_set.tolist(), v_target.tolist()
     w_next, l_next = w_in_set[1:].tolist(), load_set[1:].tolist()
-    rows, tq_rows, cmd_rows = rec.rows, rec.tq_rows, rec.cmd_rows
+    cmd_rows = rec.cmd_rows
     qv, qv_rec, nv = memoryview(qvel), rec.qvel_flat, m.nv
+    pack_per, per_bytes, per_size = rec.per_row.pack_into, rec.per_bytes, rec.per_row.size
+    pack_tq, tq_bytes, tq_size = rec.tq_row.pack_into, rec.tq_bytes, rec.tq_row.size
     p_cl = hyd.p
     half_dt = 0.5 * dt
     gc_was_enabled = gc.isenabled()
@@ -385,8 +392,8 @@ def simulate(
             cmd_rows.append((cmd.u_stroke, cmd.istroke_cmd, cmd.state, cmd.range, *cmd.valves))
         # record the state at t (before advancing)
         qv_rec[i * nv:(i + 1) * nv] = qv
-        rows.append((swash.x, p_hsu, hyd.p_line, tq_out, tq_in, *p_cl, *cap))
-        tq_rows.append(tq_cl)
+        pack_per(per_bytes, i * per_size, swash.x, p_hsu, hyd.p_line, tq_out, tq_in, *p_cl, *cap)
+        pack_tq(tq_bytes, i * tq_size, *tq_cl)
         if i == n - 1:
             break
         # advance the plant over [t, t + plant_dt]
@@ -417,8 +424,9 @@ def simulate(
         if i % 256 == 0:
             check_warnings(data)
             bank.check_rows()
-    # stack (and free) the rows before the collector is back: its first pass would otherwise
-    # walk every row list of the run (measured: 0.1 s after a 20 000-period run)
+    # stack (and free) the command rows before the collector is back: its first pass would
+    # otherwise walk every row of the run (measured: 0.1 s after a 20 000-period run when every
+    # period appended its rows)
     rec.stack()
     if gc_was_enabled:
         gc.enable()
