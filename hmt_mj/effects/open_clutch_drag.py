@@ -72,10 +72,14 @@ class OpenClutchDrag(Effect):
         self.b = [c / clutch_ratio(plant.params, n)[2] ** 2 for n in CLUTCHES]
         self._damp = plant.model.tendon_damping
         self._open: list[bool | None] = [None] * len(self._tid)
+        self._clamped: list[bool] | None = None  # hyd.clamped at the last update
         self._update(plant.hyd)
 
     def _update(self, hyd: Any) -> None:
         clamped, opened, damp = hyd.clamped, self._open, self._damp
+        if clamped == self._clamped:
+            return  # no pack opened or closed (nearly every period)
+        self._clamped = list(clamped)
         for i, t in enumerate(self._tid):
             o = not clamped[i]
             if o is not opened[i]:

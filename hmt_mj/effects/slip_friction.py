@@ -78,12 +78,14 @@ class SlipFriction(Effect):
     def attach(self, plant: Any) -> None:
         """Pack slip per tendon slip (1/|ratio|) of every clutch."""
         self._inv = [1.0 / abs(clutch_ratio(plant.params, n)[2]) for n in CLUTCHES]
-        self._bank = plant.bank
+        # the clutch tendons' slip speeds of the last step, read as plain floats
+        self._slip = memoryview(plant.data.ten_velocity)
+        self._tid = list(plant.ids.clutch_tendon)
 
     def before_step(self, t_s: float, plant: Any) -> None:
         """Scale the capacities computed by the hydraulics by μ(v)/μ_k."""
         cap = plant.hyd.cap
-        state = self._bank.state
+        slip, tid = self._slip, self._tid
         a = self.p.static_ratio - 1.0
         inv_vs = 1.0 / self.p.stribeck_speed_rad_s
         sigma = self.p.slope_per_rad_s
@@ -91,6 +93,6 @@ class SlipFriction(Effect):
         for i, inv in enumerate(self._inv):
             c = cap[i]
             if c > 0.0:
-                v = abs(state(i)[0]) * inv
+                v = abs(slip[tid[i]]) * inv
                 f = 1.0 + a * exp(-v * inv_vs) + sigma * v
                 cap[i] = c * f if f > 0.0 else 0.0
