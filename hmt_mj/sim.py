@@ -192,7 +192,6 @@ class _Recorder:
                "v_target_kmh")
     PERIOD = ("istroke", "p_hsu_pa", "p_line_pa", "tq_out_nm", "tq_in_nm")
     COMMAND = ("u_stroke", "istroke_cmd", "ctrl_state", "range")
-    INPUTS = ("tq_load_nm", "w_in_target_rad_s", "v_target_kmh")
 
     def __init__(self, n: int, nv: int, inputs: dict[str, np.ndarray]) -> None:
         nc = len(CLUTCHES)
@@ -366,7 +365,7 @@ def simulate(
     p_cl = hyd.p
     half_dt = 0.5 * dt
     gc_was_enabled = gc.isenabled()
-    gc.disable()  # the row lists only grow; collecting them every few thousand appends costs
+    gc.disable()  # the command rows only grow; a collection pass would walk them all
     for i in range(n):
         t = i * plant_dt
         # plain floats from here on (numpy scalars cost 5x per operation): memoryview items
@@ -424,9 +423,8 @@ def simulate(
         if i % 256 == 0:
             check_warnings(data)
             bank.check_rows()
-    # stack (and free) the command rows before the collector is back: its first pass would
-    # otherwise walk every row of the run (measured: 0.1 s after a 20 000-period run when every
-    # period appended its rows)
+    # stack (and free) the command rows before the collector is back: its first pass would walk
+    # every row of the run (0.1 s after a 20 000-period run when every period appended rows)
     rec.stack()
     if gc_was_enabled:
         gc.enable()
