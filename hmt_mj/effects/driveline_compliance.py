@@ -34,10 +34,10 @@ J ≈ 4.5 kg·m²) the new mode is the vehicle inertia on the shaft, f ≈ sqrt(
 ``damping_ratio`` 0.05: assumed, the low end of PHYSICS.md §5 item 8's 0.05–0.2, so that the
 ringing is clearly visible; the damping is c = 2ζ·sqrt(k·J_veh) (20 N·m·s/rad by default).
 
-Cost per plant period (``benchmarks/bench_period.py``: the 20 s launch with this effect alone,
-defaults, paper TCU; trimmed means on the shared 2-core machine): no Python at all (the spring
-and its damper live in MuJoCo); ``mj_step`` changed by −0.12 µs per step at dt=1e-3 s and +0.04
-µs at 5e-4 s, within the noise. One ``mj_forward`` at attach.
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): no Python at
+all (the spring and its damper live in MuJoCo); ``mj_step`` changed by −0.12 µs per step at
+dt=1e-3 s and +0.04 µs at 5e-4 s, within the noise. One ``mj_forward`` at attach.
 """
 
 from __future__ import annotations

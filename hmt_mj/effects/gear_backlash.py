@@ -34,11 +34,11 @@ play at the final-drive/bevel meshes and couplings, as seen from the HMT output.
 output (contact mode sqrt(k_c/J_veh)/2π = 25 Hz). ``contact_damping_ratio`` 0.1: assumed
 (PHYSICS.md §5 item 8's 0.05–0.2).
 
-Cost per plant period (``benchmarks/bench_period.py``: the 20 s launch with this effect alone,
-defaults, paper TCU; trimmed means on the shared 2-core machine): 0.17 µs of Python at dt=1e-3
-s, 0.16 µs at 5e-4 s (one tendon-length read and a comparison; the damping is written only when
-the flanks meet or part); ``mj_step`` +0.50 and −0.11 µs per step (its trajectory differs from
-the nominal one).
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): 0.17 µs of
+Python at dt=1e-3 s, 0.16 µs at 5e-4 s (one tendon-length read and a comparison; the damping is
+written only when the flanks meet or part); ``mj_step`` +0.50 and −0.11 µs per step (its
+trajectory differs from the nominal one).
 """
 
 from __future__ import annotations

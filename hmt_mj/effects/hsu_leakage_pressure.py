@@ -33,10 +33,10 @@ Parameters and sources
 pressure): the leakage coefficient doubles at 200 bar, i.e. about 5 % volumetric loss at
 300 bar becomes 12 %, typical of the efficiency maps of axial piston units.
 
-Cost per plant period (``benchmarks/bench_period.py``: the 20 s launch with this effect alone,
-defaults, paper TCU; trimmed means on the shared 2-core machine): 0.42 µs of Python at dt=1e-3
-s, 0.52 µs at 5e-4 s (the HSU pressure, a power and one damping write); ``mj_step`` −0.06 and
-−0.22 µs per step, within the noise.
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): 0.42 µs of
+Python at dt=1e-3 s, 0.52 µs at 5e-4 s (the HSU pressure, a power and one damping write);
+``mj_step`` −0.06 and −0.22 µs per step, within the noise.
 """
 
 from __future__ import annotations

@@ -52,10 +52,10 @@ during the fill is p_nom·(80/92.6)² = 15 bar, the bench's 19.6 → 15.4 bar
 item 2), t_SV = 12/80 = 0.15 s, the bench's ≈ 0.15 s. The supply is also limited by the charge
 pump itself, min(D·|ω_in|, q_avail), so it shrinks at low input speed.
 
-Cost per plant period (``benchmarks/bench_period.py``: the 20 s launch with this effect alone,
-defaults, paper TCU; trimmed means on the shared 2-core machine): 1.11 µs of Python at dt=1e-3
-s, 1.17 µs at 5e-4 s (a loop over the 6 clutches and the implicit line update); no change of
-``mj_step``.
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): 1.11 µs of
+Python at dt=1e-3 s, 1.17 µs at 5e-4 s (a loop over the 6 clutches and the implicit line
+update); no change of ``mj_step``.
 """
 
 from __future__ import annotations

@@ -34,10 +34,10 @@ Parameters and sources
 ``drag_nm_s_rad`` 0.086 N·m·s/rad per pack: PHYSICS.md §5 item 10 (estimate, assumed), the
 slope of 4.5/13.6/27 N·m at 500/1500/3000 r/min.
 
-Cost per plant period (``benchmarks/bench_period.py``: the 20 s launch with this effect alone,
-defaults, paper TCU; trimmed means on the shared 2-core machine): 0.16 µs of Python at both
-dt=1e-3 and 5e-4 s (one list comparison; the loop over the packs and the damping writes run
-only when a pack opens or closes); ``mj_step`` +0.01 and −0.04 µs per step.
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): 0.16 µs of
+Python at both dt=1e-3 and 5e-4 s (one list comparison; the loop over the packs and the damping
+writes run only when a pack opens or closes); ``mj_step`` +0.01 and −0.04 µs per step.
 """
 
 from __future__ import annotations

@@ -35,10 +35,10 @@ low-pass); ``torque_dead_time_s`` 1 ms: assumed, one DAQ sample (MicroAutoBox at
 configured; §5 item 15 is the valve's own dead time, already in the model's td_on/td_off). A
 dead time is rounded to whole samples of the record.
 
-Cost per plant period (``benchmarks/bench_period.py``: the 20 s launch with this effect alone,
-defaults, paper TCU; trimmed means on the shared 2-core machine): none during the run; the
-post-processing of the record (array shifts and ``scipy.signal.lfilter``) costs 0.03 µs per
-period of the run (0.6 ms for the 20 s launch).
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): none during the
+run; the post-processing of the record (array shifts and ``scipy.signal.lfilter``) costs 0.03
+µs per period of the run (0.6 ms for the 20 s launch).
 """
 
 from __future__ import annotations

@@ -29,10 +29,10 @@ R_eff = 75 mm): assumed (PHYSICS.md §5 item 11; wet paper-based friction pairs 
 about 1.1–1.4 and a Stribeck speed of 0.05–0.5 m/s). ``slope_per_rad_s`` σ = 0: assumed (no
 hydrodynamic slope by default).
 
-Cost per plant period (``benchmarks/bench_period.py``: the 20 s launch with this effect alone,
-defaults, paper TCU; trimmed means on the shared 2-core machine): 0.84 µs of Python at dt=1e-3
-s, 0.85 µs at 5e-4 s (one exp per engaged pack, two packs while driving); ``mj_step`` −0.27 and
-−0.18 µs per step.
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): 0.84 µs of
+Python at dt=1e-3 s, 0.85 µs at 5e-4 s (one exp per engaged pack, two packs while driving);
+``mj_step`` −0.27 and −0.18 µs per step.
 """
 
 from __future__ import annotations

@@ -29,10 +29,10 @@ item 12; with A_pis 4 cm² and x_max 15 mm of §1.4 this is a servo flow of 12 c
 nominal servo (6 Hz, ζ = 0.8) reaches about 6 1/s in a 0 → 0.5 step, so the limit is clearly
 active in a step.
 
-Cost per plant period (``benchmarks/bench_period.py``: the 20 s launch with this effect alone,
-defaults, paper TCU; trimmed means on the shared 2-core machine): 0.26 µs of Python at dt=1e-3
-s, 0.38 µs at 5e-4 s (the wrapper's comparisons around the nominal plate's step, less that
-step); ``mj_step`` −0.18 and +0.05 µs per step.
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): 0.26 µs of
+Python at dt=1e-3 s, 0.38 µs at 5e-4 s (the wrapper's comparisons around the nominal plate's
+step, less that step); ``mj_step`` −0.18 and +0.05 µs per step.
 """
 
 from __future__ import annotations
