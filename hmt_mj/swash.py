@@ -8,6 +8,8 @@ exactly (zero-order hold) at the plant period. Plain floats: it runs once per pl
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -20,11 +22,15 @@ def mpi_from_params(sw: SwashParams) -> MPIModel:
     return MPIModel(r=sw.mpi_r, w_h=sw.mpi_w_h, d=sw.mpi_d, w_s=sw.mpi_w_s)
 
 
+@functools.lru_cache(maxsize=64)
 def second_order_zoh(wn_rad_s: float, zeta: float, dt_s: float) -> tuple[
         tuple[float, float, float, float], tuple[float, float]]:
     """ZOH discretisation of ``x'' = ω²(y − x) − 2ζω x'``: returns (A flat 2×2, B 2).
 
     The state is (x, x'); ``x_next = A·(x, x') + B·y`` for an input ``y`` held over ``dt_s``.
+    Cached (plain-float tuples): every run builds a plate and a stroke controller, and
+    ``expm`` took 10 ms per call with multi-threaded BLAS on a busy machine (0.14 ms
+    single-threaded).
     """
     wn, z = wn_rad_s, zeta
     a = np.array([[0.0, 1.0, 0.0], [-wn * wn, -2.0 * z * wn, wn * wn], [0.0, 0.0, 0.0]])
