@@ -156,13 +156,14 @@ class SubShiftSequencer:
             self.state = DRIVE
             self.range = self.target
             ev.append("stroke_hold_end")
+        if self.state == FILL:
+            on: tuple[int, ...] = (self.range, self.target)
+        elif self.state == RELEASE:
+            on = (self.target,)
+        else:
+            on = (self.range,)
         for k in (1, 2, 3, 4):
-            on = k == self.range
-            if self.state == FILL:
-                on = k in (self.range, self.target)
-            elif self.state == RELEASE:
-                on = k == self.target
-            valves[k - 1] = 1 if on else 0
+            valves[k - 1] = 1 if k in on else 0
         return ev
 
     @property
@@ -307,6 +308,8 @@ class LaunchTcu:
                  max_jerk_kmh_s2: float = 3.0, speed_gain_1_s: float = 4.0,
                  min_dwell_s: float = 1.0) -> None:
         self.p = params
+        self._vehicle = params.vehicle
+        self._r_tire = params.vehicle.tire_radius_m  # read every call: one attribute, not three
         self.seq = SubShiftSequencer(ShiftTiming.from_params(params), delay)
         self.stroke = stroke
         self.period_s = stroke.period_s
@@ -326,6 +329,10 @@ class LaunchTcu:
         self._kmh_per_sr = None  # set per call from the input speed
         self._sr_line = {k: speed_ratio_line(params, k) for k in (1, 2, 3, 4)}
         self._s_zero = zero_stroke_odd(params)
+        self._spans: dict[tuple[int, int], tuple[float, float]] = {}  # see _span
+        # speed ratio at each synchronous point (sync_speed_kmh runs every TCU period)
+        self._sync_sr = {k: self._sr_line[k][0] + self._sr_line[k][1] * self._sync[(k, k + 1)]
+                         for k in (1, 2, 3)}
         self._g = g
         self._j_veh = params.vehicle.inertia_at_output_kgm2
         self._kappa = {k: hsu_pressure_per_output_torque(params, k) for k in (1, 2, 3, 4)}
@@ -333,8 +340,7 @@ class LaunchTcu:
 
     # -- kinematics helpers ------------------------------------------------------------------
     def _kmh(self, sr: float, w_in: float) -> float:
-        v = self.p.vehicle
-        return sr * w_in * v.tire_radius_m * 3.6
+        return sr * w_in * self._r_tire * 3.6
 
     def stroke_for_speed(self, v_kmh: float, rng: int, w_in: float) -> float:
         """The stroke that gives vehicle speed ``v_kmh`` in range ``rng`` at input ``w_in``."""
@@ -342,9 +348,7 @@ class LaunchTcu:
 
     def sync_speed_kmh(self, lower: int, w_in: float) -> float:
         """Vehicle speed at the lower→lower+1 synchronous point, km/h."""
-        s = self._sync[(lower, lower + 1)]
-        sr0, dsr = self._sr_line[lower]
-        return self._kmh(sr0 + dsr * s, w_in)
+        return self._kmh(self._sync_sr[lower], w_in)
 
     def sync_point(self, lower: int, obs: Observation, k_from: int | None = None) -> float:
         """The synchronous stroke of shift lower↔lower+1, leakage-corrected if enabled."""
@@ -398,7 +402,7 @@ class LaunchTcu:
         seq = self.seq
         w_in = max(obs.w_in_rad_s, 1.0)
         v_target = obs.v_target_kmh
-        v_now = self.p.vehicle.speed_kmh(obs.w_out_rad_s)
+        v_now = self._vehicle.speed_kmh(obs.w_out_rad_s)
         for ev in seq.update(t_s, self._cmd.valves, self.period_s):
             self.events.append({"t_s": t_s, "kind": ev, "text": ev.replace("_", " ")})
         if seq.state == DRIVE:
@@ -425,7 +429,7 @@ class LaunchTcu:
         else:
             k = seq.range
             sr0, dsr = self._sr_line[k]
-            dv_ds = dsr * w_in * self.p.vehicle.tire_radius_m * 3.6  # km/h per unit stroke
+            dv_ds = dsr * w_in * self._r_tire * 3.6  # km/h per unit stroke
             if math.isnan(self._v_ref):
                 self._v_ref, self._a_ref = v_now, 0.0
             # speed reference: follows the target with bounded acceleration and jerk
@@ -458,6 +462,9 @@ class LaunchTcu:
 
     def _span(self, k: int, obs: Observation) -> tuple[float, float]:
         """Stroke limits of range ``k``: its shift points (and the zero-speed stroke)."""
+        key = (k, self.max_range)
+        if not self.leakage_correction and key in self._spans:
+            return self._spans[key]  # fixed shift points: the same span every period
         pts = []
         if k > 1:
             pts.append(self.sync_point(k - 1, obs))
@@ -467,7 +474,10 @@ class LaunchTcu:
             pts.append(self._s_zero)
         if k == 4 or (k == self.max_range and k > 1):
             pts.append(1.0 if k in (2, 4) else -1.0)
-        return (min(pts), max(pts))
+        span = (min(pts), max(pts))
+        if not self.leakage_correction:
+            self._spans[key] = span
+        return span
 
     def _begin(self, t_s: float, k_from: int, k_to: int, obs: Observation) -> None:
         lower = min(k_from, k_to)

@@ -472,6 +472,8 @@ class FastClutches:
         self._n = len(tids)
         self._t0 = tids[0]
         self._fl = model.tendon_frictionloss[tids[0]:tids[0] + len(tids)]
+        self._flv = memoryview(self._fl)  # item writes from plain floats, no numpy conversion
+        self._ten_vel = memoryview(data.ten_velocity)
         # friction rows come in tendon order, one per tendon with a capacity > 0; the model's
         # only friction losses must be the clutches' (checked at the first read)
         if np.any(model.dof_frictionloss > 0.0) or np.count_nonzero(
@@ -484,21 +486,28 @@ class FastClutches:
 
     def write(self, caps_nm: Sequence[float]) -> None:
         """Write every clutch's capacity, N·m (0 or less: disengaged)."""
-        self._fl[:] = caps_nm
-        self._engaged = [j for j, c in enumerate(caps_nm) if c > 0.0]
+        fl = self._flv
+        eng = []
+        for j, c in enumerate(caps_nm):
+            fl[j] = c
+            if c > 0.0:
+                eng.append(j)
+        self._engaged = eng
 
     def read(self) -> list[float]:
         """Read the clutch torques of the step just taken into :attr:`torque` (a new list).
 
         The friction rows follow the equality rows, one per engaged clutch in tendon order.
         """
-        d = self._data
         out = [0.0] * self._n
         eng = self._engaged
         if eng:
-            ne = d.ne
-            for j, f in zip(eng, d.efc_force[ne:ne + len(eng)].tolist(), strict=True):
-                out[j] = f
+            d = self._data
+            k = d.ne
+            f = d.efc_force.tolist()  # the whole (short) row list: cheaper than a slice
+            for j in eng:
+                out[j] = f[k]
+                k += 1
         self.torque = out
         return out
 
@@ -526,7 +535,7 @@ class FastClutches:
         The slip is the tendon velocity of the last step; "locked" means the friction row was
         not saturated.
         """
-        slip = float(self._data.ten_velocity[self._t0 + i])
+        slip = self._ten_vel[self._t0 + i]
         f = self.torque[i]
-        cap = float(self._fl[i])
+        cap = self._flv[i]
         return slip, f, cap > 0.0 and abs(f) < (1.0 - 1e-6) * cap

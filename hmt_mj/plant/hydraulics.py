@@ -55,7 +55,8 @@ class ClutchHydraulics:
     __slots__ = (
         "n", "dt", "cmd", "spool", "_switch_at", "fill", "p", "p_line", "cap",
         "_k_torque", "_p_kiss", "_fill_rate", "_p_nom", "_rise", "_dump", "_td_on", "_td_off",
-        "_v_fill", "_k_line", "_q_pump_per_rad", "_g_relief", "q_fill", "clamped",
+        "_v_fill", "_k_line", "_q_pump_per_rad", "_g_relief", "q_fill", "clamped", "_active",
+        "_k_dt", "_q_relief_set", "_relief_den",
     )
 
     def __init__(self, clutch: ClutchParams, supply: SupplyParams, n: int, dt_s: float) -> None:
@@ -73,6 +74,10 @@ class ClutchHydraulics:
         self._k_line = supply.bulk_modulus_pa / supply.line_volume_m3
         self._q_pump_per_rad = supply.pump_disp_m3_rad
         self._g_relief = supply.relief_gain_m3_s_pa
+        # the line update's constant terms, evaluated once
+        self._k_dt = self._k_line * dt_s
+        self._q_relief_set = self._g_relief * self._p_nom
+        self._relief_den = 1.0 + self._k_dt * self._g_relief
         self.cmd = [0] * n
         self.spool = [0] * n
         self._switch_at = [math.inf] * n
@@ -82,6 +87,9 @@ class ClutchHydraulics:
         self.clamped = [False] * n
         self.q_fill = 0.0
         self.p_line = supply.line_pressure_pa
+        # the clutches whose state can change (a pending valve switch, an open spool or a
+        # pressure left), in index order; the others are empty and closed and stay so
+        self._active: list[int] = []
 
     def set_engaged(self, engaged: Sequence[int]) -> None:
         """Set the initial state: clutches with 1 are commanded, filled and at line pressure."""
@@ -94,6 +102,8 @@ class ClutchHydraulics:
             self.clamped[i] = bool(on)
             self.p[i] = self.p_line if on else 0.0
             self.cap[i] = self._k_torque * self.p[i] if on else 0.0
+        self._active = [i for i in range(self.n) if self.spool[i] or self.p[i] != 0.0
+                        or self._switch_at[i] != math.inf]
 
     def command(self, t_s: float, valves: Sequence[int]) -> None:
         """Apply valve commands (0/1 per clutch) given at time ``t_s``."""
@@ -108,6 +118,8 @@ class ClutchHydraulics:
                     self._switch_at[i] = math.inf  # edge cancelled before the spool moved
                 else:
                     self._switch_at[i] = t_s + (self._td_on if v else self._td_off)
+                    if i not in self._active:
+                        self._active = sorted([*self._active, i])
 
     def step(self, t_s: float, w_pump_shaft_rad_s: float) -> None:
         """Advance the valves, pistons and line by one period ending at ``t_s``.
@@ -123,20 +135,21 @@ class ClutchHydraulics:
         p_line = self.p_line
         p_kiss = self._p_kiss
         q_fill = 0.0
-        fill_scale = self._fill_rate * math.sqrt(max(p_line, 0.0) / self._p_nom) * dt
         p, fill, spool, cap, sw = self.p, self.fill, self.spool, self.cap, self._switch_at
-        k_t = self._k_torque
+        k_t, rise, dump = self._k_torque, self._rise, self._dump
         clamped = self.clamped
-        for i in range(self.n):
+        emptied = False
+        for i in self._active:
             if t_s >= sw[i]:
                 spool[i] = self.cmd[i]
                 sw[i] = math.inf
             elif not spool[i] and p[i] == 0.0:
-                continue  # an empty, closed clutch: nothing changes (most of them, most times)
+                continue  # empty and closed, its valve switching later: nothing changes yet
             if spool[i]:
                 f = fill[i]
                 if f < 1.0:
                     # filling the clearance: spring pressure, no torque
+                    fill_scale = self._fill_rate * math.sqrt(max(p_line, 0.0) / self._p_nom) * dt
                     df = fill_scale if f + fill_scale < 1.0 else 1.0 - f
                     fill[i] = f + df
                     q_fill += df * self._v_fill / dt
@@ -144,31 +157,36 @@ class ClutchHydraulics:
                     clamped[i] = fill[i] >= 1.0
                     cap[i] = k_t * p[i] if clamped[i] else 0.0
                 else:
-                    pi = p[i] + (p_line - p[i]) * self._rise
+                    pi = p[i]
+                    pi = pi + (p_line - pi) * rise
                     p[i] = pi
                     clamped[i] = True
                     cap[i] = k_t * pi
             else:
-                pi = p[i] * self._dump
+                pi = p[i] * dump
                 p[i] = pi
                 if pi < p_kiss:
                     # the return spring pushes the piston back: the clamp force fades out
-                    fill[i] = pi / p_kiss if p_kiss > 0.0 else 0.0
-                    cap[i] = k_t * pi * fill[i] if clamped[i] else 0.0
-                    if fill[i] < 1e-3:
+                    fi = pi / p_kiss if p_kiss > 0.0 else 0.0
+                    fill[i] = fi
+                    cap[i] = k_t * pi * fi if clamped[i] else 0.0
+                    if fi < 1e-3:
                         clamped[i] = False
                     if pi < 1.0:  # below 1 Pa the piston is home: empty
                         p[i] = fill[i] = cap[i] = 0.0
+                        emptied = True
                 else:
                     cap[i] = k_t * pi if clamped[i] else 0.0
+        if emptied:
+            self._active = [i for i in self._active if spool[i] or p[i] != 0.0
+                            or sw[i] != math.inf]
         self.q_fill = q_fill
         # Line pressure: pump flow in, fill flow out, relief above the set pressure (implicit).
         q_net = self._q_pump_per_rad * abs(w_pump_shaft_rad_s) - q_fill
-        k = self._k_line * dt
-        p_set = self._p_nom
+        k = self._k_dt
         p_free = p_line + k * q_net
-        if p_free <= p_set:
+        if p_free <= self._p_nom:
             p_new = p_free
         else:
-            p_new = (p_line + k * (q_net + self._g_relief * p_set)) / (1.0 + k * self._g_relief)
+            p_new = (p_line + k * (q_net + self._q_relief_set)) / self._relief_den
         self.p_line = p_new if p_new > 0.0 else 0.0

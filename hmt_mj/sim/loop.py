@@ -21,9 +21,11 @@ from __future__ import annotations
 import contextlib
 import gc
 import math
+import struct
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from itertools import chain
 from typing import Any
 
 import mujoco
@@ -34,7 +36,7 @@ from hmt_mj.interface import CLUTCH_NAMES, Command, Controller, Observation
 from hmt_mj.physics.kinematics import shaft_speeds
 from hmt_mj.physics.topology import CLUTCHES, SHAFTS, clutch_ratio
 from hmt_mj.plant.clutch import FastClutches
-from hmt_mj.plant.effects import from_params
+from hmt_mj.plant.effects import Effect, from_params
 from hmt_mj.plant.hydraulics import ClutchHydraulics
 from hmt_mj.plant.model import HmtModel, HsuCoupling, speeds_to_qvel
 from hmt_mj.plant.swash import SwashPlate
@@ -170,24 +172,62 @@ class Plant:
         self.bank = bank
 
 
+def _stack(rows: list[Sequence[float]]) -> np.ndarray:
+    """Rows of equal length as a 2-D float array (faster than ``np.array`` of the nested list)."""
+    k = len(rows[0]) if rows else 0
+    return np.fromiter(chain.from_iterable(rows), float, len(rows) * k).reshape(len(rows), k)
+
+
 class _Recorder:
-    """Preallocated columns filled one row per plant period."""
+    """The run's record: filled period by period, turned into columns once the run is over.
+
+    What changes every period is written every period into preallocated arrays, without float
+    objects: the shaft speeds (``qvel``) copied as a memoryview slice, the plant's scalars of
+    :attr:`PERIOD` then per clutch pressure and capacity (``per``) and the clutch torques
+    (``tq_cl``) packed with a :class:`struct.Struct` (one C call per row: as cheap as
+    appending a tuple, and nothing to convert or free after the run). The controller's command
+    is appended only when the controller runs (``cmd_rows``: :attr:`COMMAND`, then the valves)
+    and the bench's set points are known before the run (``inputs``).
+    """
 
     SCALARS = ("istroke", "u_stroke", "istroke_cmd", "p_hsu_pa", "p_line_pa", "tq_out_nm",
                "tq_in_nm", "tq_load_nm", "w_in_target_rad_s", "ctrl_state", "range",
                "v_target_kmh")
+    PERIOD = ("istroke", "p_hsu_pa", "p_line_pa", "tq_out_nm", "tq_in_nm")
+    COMMAND = ("u_stroke", "istroke_cmd", "ctrl_state", "range")
 
-    def __init__(self, n: int, nv: int) -> None:
-        # rows appended during the run (a list append is cheaper than a numpy row write)
-        self.qvel_rows: list[list[float]] = []
-        self.rows: list[tuple[float, ...]] = []  # scalars, then per clutch p, capacity, valve
-        self.tq_rows: list[list[float]] = []
+    def __init__(self, n: int, nv: int, inputs: dict[str, np.ndarray]) -> None:
+        nc = len(CLUTCHES)
+        self.n = n
+        self.inputs = inputs
+        self.qvel = np.empty((n, nv))
+        self.qvel_flat = memoryview(self.qvel.reshape(-1))
+        self.per = np.empty((n, len(self.PERIOD) + 2 * nc))
+        self.per_row = struct.Struct(f"{self.per.shape[1]}d")
+        """``per_row.pack_into(per_bytes, i * per_row.size, *values)`` writes row ``i``."""
+        self.per_bytes = memoryview(self.per).cast("B")
+        self.tq_cl = np.empty((n, nc))
+        self.tq_row = struct.Struct(f"{nc}d")
+        self.tq_bytes = memoryview(self.tq_cl).cast("B")
+        self.cmd_rows: list[tuple[float, ...]] = []
+        self.n_ctrl = 1
+        """Plant periods per command row."""
 
     def stack(self) -> None:
-        """Turn the rows into arrays once the run is over."""
-        self.qvel = np.array(self.qvel_rows)
-        self.scalars = np.array(self.rows, dtype=float)
-        self.tq_cl = np.array(self.tq_rows)
+        """Turn the record into the columns of :attr:`scalars` once the run is over.
+
+        The columns: :attr:`SCALARS`, then per clutch pressure, capacity, valve command.
+        """
+        n, nc = self.n, len(CLUTCHES)
+        per = self.per
+        cmd = np.repeat(_stack(self.cmd_rows), self.n_ctrl, axis=0)[:n]
+        col = {k: per[:, j] for j, k in enumerate(self.PERIOD)}
+        col.update({k: cmd[:, j] for j, k in enumerate(self.COMMAND)})
+        col.update(self.inputs)
+        k, kc = len(self.PERIOD), len(self.COMMAND)
+        self.scalars = np.column_stack([col[key] for key in self.SCALARS]
+                                       + [per[:, k:k + 2 * nc], cmd[:, kc:kc + nc]])
+        self.cmd_rows.clear()
 
     @property
     def p_cl(self) -> np.ndarray:
@@ -320,17 +360,25 @@ def _simulate(
     plant = Plant(hm, data, swash, hyd, hsu, bank)
     for e in effects:
         e.attach(plant)
+    # each hook of the effects that implement it (the base class's are no-ops: not called)
+    before_plant, before_step, after_step = (
+        [getattr(e, h) for e in effects if getattr(type(e), h) is not getattr(Effect, h)]
+        for h in ("before_plant", "before_step", "after_step"))
     # an effect may wrap a plant stage (a rate-limited swash plate, a sagging supply)
     swash, hyd, hsu = plant.swash, plant.hyd, plant.hsu
     controller.reset()
     obs = Observation()
-    rec = _Recorder(n, m.nv)
+    rec = _Recorder(n, m.nv, {"tq_load_nm": load_set, "w_in_target_rad_s": w_in_set,
+                        "v_target_kmh": v_target})
+    rec.n_ctrl = n_ctrl
     ids = hm.ids
     d_veh = ids.dof["vehicle"]
     d_in, d_out, d_mot = ids.dof["input"], ids.dof["hmt_out"], ids.dof["motor"]
     j_veh = p.vehicle.inertia_at_output_kgm2
     act_drive, act_dyno = ids.drive, ids.dyno
-    qvel, qacc, ctrl, act_force = data.qvel, data.qacc, data.ctrl, data.actuator_force
+    qvel = data.qvel
+    # memoryviews: their items are plain floats, read and written without numpy scalars
+    qacc, ctrl, act_force = (memoryview(a) for a in (data.qacc, data.ctrl, data.actuator_force))
     cmd: Command = Command(swash.u, initial.engaged())
     cmd.range = initial.range
     hyd.command(0.0, cmd.valves)
@@ -345,15 +393,22 @@ def _simulate(
     swash_step, hyd_step, hyd_command = swash.step, hyd.step, hyd.command
     set_stroke, pressure = hsu.set_stroke, hsu.pressure_pa
     bank_write, ctl_step = bank.write, controller.step
-    w_set, l_set, v_set = w_in_set.tolist(), load_set.tolist(), v_target.tolist()
-    qv_rows, rows, tq_rows = rec.qvel_rows, rec.rows, rec.tq_rows
+    l_set, v_set = load_set.tolist(), v_target.tolist()
+    w_next, l_next = w_in_set[1:].tolist(), load_set[1:].tolist()
+    cmd_rows = rec.cmd_rows
+    qv, qv_rec, nv = memoryview(qvel), rec.qvel_flat, m.nv
+    pack_per, per_bytes, per_size = rec.per_row.pack_into, rec.per_bytes, rec.per_row.size
+    pack_tq, tq_bytes, tq_size = rec.tq_row.pack_into, rec.tq_bytes, rec.tq_row.size
     p_cl = hyd.p
-    # the garbage collector is paused by simulate(): the row lists only grow; collecting them
+    half_dt = 0.5 * dt
+    # the garbage collector is paused by simulate(): the command rows only grow; a collection
+    # pass would walk them all
     for i in range(n):
         t = i * plant_dt
-        qv = qvel.tolist()  # plain floats from here on (numpy scalars cost 5x per operation)
+        # plain floats from here on (numpy scalars cost 5x per operation): memoryview items
         w_in = qv[d_in]
         p_hsu = pressure(data)
+        tq_in = act_force[act_drive]
         if i % n_ctrl == 0:
             obs.t_s = t
             obs.w_in_rad_s = w_in
@@ -364,46 +419,49 @@ def _simulate(
             obs.p_line_pa = hyd.p_line
             obs.p_clutch_pa = list(p_cl)
             obs.tq_out_nm = tq_out
-            obs.tq_in_nm = float(act_force[act_drive])
+            obs.tq_in_nm = tq_in
             obs.tq_load_nm = l_set[i]
             obs.v_target_kmh = v_set[i]
             cmd = ctl_step(t, obs)
             hyd_command(t, cmd.valves)
+            # the command holds until the next call: one row per call
+            cmd_rows.append((cmd.u_stroke, cmd.istroke_cmd, cmd.state, cmd.range, *cmd.valves))
         # record the state at t (before advancing)
-        qv_rows.append(qv)
-        rows.append((swash.x, cmd.u_stroke, cmd.istroke_cmd, p_hsu, hyd.p_line, tq_out,
-                     act_force[act_drive], l_set[i], w_set[i], cmd.state, cmd.range, v_set[i],
-                     *p_cl, *cap, *cmd.valves))
-        tq_rows.append(tq_cl)
+        qv_rec[i * nv:(i + 1) * nv] = qv
+        pack_per(per_bytes, i * per_size, swash.x, p_hsu, hyd.p_line, tq_out, tq_in, *p_cl, *cap)
+        pack_tq(tq_bytes, i * tq_size, *tq_cl)
         if i == n - 1:
             break
         # advance the plant over [t, t + plant_dt]
+        t1 = t + plant_dt
         pcmd = cmd
-        if effects:
+        if before_plant:
             pcmd = _copy_command(cmd)
-            for e in effects:
-                e.before_plant(t, plant, pcmd)
+            for hook in before_plant:
+                hook(t, plant, pcmd)
             if pcmd.valves != cmd.valves:
                 hyd_command(t, pcmd.valves)
         set_stroke(data, swash_step(pcmd.u_stroke))
-        hyd_step(t + plant_dt, w_in)
-        for e in effects:
-            e.before_step(t, plant)
+        hyd_step(t1, w_in)
+        for hook in before_step:
+            hook(t, plant)
         bank_write(cap)
-        ctrl[act_drive] = w_set[i + 1]
-        ctrl[act_dyno] = l_set[i + 1]
+        ctrl[act_drive] = w_next[i]
+        ctrl[act_dyno] = l_next[i]
         mstep(m, data, n_sub)
         tq_cl = bank_read()  # the clutch torques of the step just taken
-        for e in effects:
-            e.after_step(t + plant_dt, plant)
-        tq_out = j_veh * float(qacc[d_veh]) + l_set[i + 1]
-        if abs(data.time - (t + plant_dt)) > 0.5 * dt:
+        for hook in after_step:
+            hook(t1, plant)
+        tq_out = j_veh * qacc[d_veh] + l_next[i]
+        if abs(data.time - t1) > half_dt:
             check_warnings(data)
             raise SimulationError(f"MuJoCo reset the simulation at t = {t:.6f} s "
                                   f"(time is now {data.time:.6f} s)")
         if i % 256 == 0:
             check_warnings(data)
             bank.check_rows()
+    # stacked (and freed) while the collector is still paused: its first pass would otherwise walk
+    # every row of the run (0.1 s after a 20 000-period run)
     rec.stack()
     check_warnings(data)
     wall_s = time.perf_counter() - t0_wall

@@ -34,7 +34,11 @@ play at the final-drive/bevel meshes and couplings, as seen from the HMT output.
 output (contact mode sqrt(k_c/J_veh)/2π = 25 Hz). ``contact_damping_ratio`` 0.1: assumed
 (PHYSICS.md §5 item 8's 0.05–0.2).
 
-Cost per step: one tendon-length read and a comparison (< 1 µs).
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): 0.17 µs of
+Python at dt=1e-3 s, 0.16 µs at 5e-4 s (one tendon-length read and a comparison; the damping is
+written only when the flanks meet or part); ``mj_step`` +0.50 and −0.11 µs per step (its
+trajectory differs from the nominal one).
 """
 
 from __future__ import annotations
@@ -66,16 +70,17 @@ class GearBacklash(Effect):
         self._c = 2.0 * self.p.contact_damping_ratio * math.sqrt(
             self.p.contact_stiffness_nm_rad * jv)
         self._t = self.coupling.tendon
-        self._ls = plant.model.tendon_lengthspring[self._t]
-        self._len = plant.data.ten_length
-        self._damp = plant.model.tendon_damping
+        # memoryviews: items read as plain floats (the dead band is fixed during the run)
+        self._ls = memoryview(plant.model.tendon_lengthspring[self._t])
+        self._len = memoryview(plant.data.ten_length)
+        self._damp = memoryview(plant.model.tendon_damping)
         self._contact: bool | None = None
         self.before_step(0.0, plant)
 
     def before_step(self, t_s: float, plant: Any) -> None:
         """Contact damping on while the flanks touch, off in the gap."""
         length = self._len[self._t]
-        contact = bool(length < self._ls[0] or length > self._ls[1])
+        contact = length < self._ls[0] or length > self._ls[1]
         if contact is not self._contact:
             self._contact = contact
             self._damp[self._t] = self._c if contact else 0.0

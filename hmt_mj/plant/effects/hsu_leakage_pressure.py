@@ -33,7 +33,10 @@ Parameters and sources
 pressure): the leakage coefficient doubles at 200 bar, i.e. about 5 % volumetric loss at
 300 bar becomes 12 %, typical of the efficiency maps of axial piston units.
 
-Cost per step: one tendon-length read and a power, ≈ 1 µs.
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): 0.42 µs of
+Python at dt=1e-3 s, 0.52 µs at 5e-4 s (the HSU pressure, a power and one damping write);
+``mj_step`` −0.06 and −0.22 µs per step, within the noise.
 """
 
 from __future__ import annotations
@@ -58,7 +61,7 @@ class HsuLeakagePressure(Effect):
     def attach(self, plant: Any) -> None:
         """Keep the nominal damping 1/C_L0 of the leak joint (restored into the model here)."""
         self._dof = plant.ids.leak_dof
-        self._damp = plant.model.dof_damping
+        self._damp = memoryview(plant.model.dof_damping)  # written every period from a float
         # the model may be reused: start from the nominal value, not from the last run's
         cl0 = plant.params.hsu.leakage_m3_s_pa
         self._b0 = 1.0 / (cl0 * 1e12) if cl0 > 0.0 else 0.0  # MPa·s/cm³ = 1/(C_L in cm³/s/MPa)

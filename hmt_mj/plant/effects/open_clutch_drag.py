@@ -34,7 +34,10 @@ Parameters and sources
 ``drag_nm_s_rad`` 0.086 N·m·s/rad per pack: PHYSICS.md §5 item 10 (estimate, assumed), the
 slope of 4.5/13.6/27 N·m at 500/1500/3000 r/min.
 
-Cost per step: a loop over the 6 clutches, writing a damping only when a pack opens or closes.
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): 0.16 µs of
+Python at both dt=1e-3 and 5e-4 s (one list comparison; the loop over the packs and the damping
+writes run only when a pack opens or closes); ``mj_step`` +0.01 and −0.04 µs per step.
 """
 
 from __future__ import annotations
@@ -62,10 +65,14 @@ class OpenClutchDrag(Effect):
         self.b = [c / clutch_ratio(plant.params, n)[2] ** 2 for n in CLUTCHES]
         self._damp = plant.model.tendon_damping
         self._open: list[bool | None] = [None] * len(self._tid)
+        self._clamped: list[bool] | None = None  # hyd.clamped at the last update
         self._update(plant.hyd)
 
     def _update(self, hyd: Any) -> None:
         clamped, opened, damp = hyd.clamped, self._open, self._damp
+        if clamped == self._clamped:
+            return  # no pack opened or closed (nearly every period)
+        self._clamped = list(clamped)
         for i, t in enumerate(self._tid):
             o = not clamped[i]
             if o is not opened[i]:

@@ -29,7 +29,10 @@ R_eff = 75 mm): assumed (PHYSICS.md §5 item 11; wet paper-based friction pairs 
 about 1.1–1.4 and a Stribeck speed of 0.05–0.5 m/s). ``slope_per_rad_s`` σ = 0: assumed (no
 hydrodynamic slope by default).
 
-Cost per step: one exp per engaged pack (≈ 2 µs for 6 packs).
+Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
+effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): 0.84 µs of
+Python at dt=1e-3 s, 0.85 µs at 5e-4 s (one exp per engaged pack, two packs while driving);
+``mj_step`` −0.27 and −0.18 µs per step.
 """
 
 from __future__ import annotations
@@ -54,12 +57,14 @@ class SlipFriction(Effect):
     def attach(self, plant: Any) -> None:
         """Pack slip per tendon slip (1/|ratio|) of every clutch."""
         self._inv = [1.0 / abs(clutch_ratio(plant.params, n)[2]) for n in CLUTCHES]
-        self._bank = plant.bank
+        # the clutch tendons' slip speeds of the last step, read as plain floats
+        self._slip = memoryview(plant.data.ten_velocity)
+        self._tid = list(plant.ids.clutch_tendon)
 
     def before_step(self, t_s: float, plant: Any) -> None:
         """Scale the capacities computed by the hydraulics by μ(v)/μ_k."""
         cap = plant.hyd.cap
-        state = self._bank.state
+        slip, tid = self._slip, self._tid
         a = self.p.static_ratio - 1.0
         inv_vs = 1.0 / self.p.stribeck_speed_rad_s
         sigma = self.p.slope_per_rad_s
@@ -67,6 +72,6 @@ class SlipFriction(Effect):
         for i, inv in enumerate(self._inv):
             c = cap[i]
             if c > 0.0:
-                v = abs(state(i)[0]) * inv
+                v = abs(slip[tid[i]]) * inv
                 f = 1.0 + a * exp(-v * inv_vs) + sigma * v
                 cap[i] = c * f if f > 0.0 else 0.0
