@@ -76,6 +76,7 @@ def test_ramp10_error_grows_at_the_reversals(ramp10):
     assert m["rms_error_near_reversals"] > 3.0 * m["rms_error_elsewhere"]
 
 
+@pytest.mark.slow  # 150 s simulated; the identification is also checked on the bench record
 def test_hysteresis_ramp_features_and_identification():
     # paper §3.1: dead band 0.04 from zero, branch gap 0.05; model fit NCCP 0.99 over 0-150 s
     m = SCENARIOS["hyst-ramp-40s"].run(P).metrics["hyst-ramp-40s"]
@@ -85,12 +86,14 @@ def test_hysteresis_ramp_features_and_identification():
     assert m["identified_nccp"] >= 0.99 and m["identified_rms"] <= 0.025  # issue 3
 
 
+@pytest.mark.slow  # 150 s simulated; the compensator is checked fast by the steps and 10 s ramp
 def test_compensated_40s_ramp_tracks():
     m = SCENARIOS["stroke-ramp-40s"].run(P).metrics["compensated"]
     assert m["nccp"] >= 0.99  # paper Fig 8: compensated stroke follows the command
     assert m["rms_error"] < 0.01
 
 
+@pytest.mark.slow  # the identification of test_identify_bench_record, through the command line
 def test_identify_cli_on_bench_run(bench_dir, capsys, tmp_path):
     out = tmp_path / "mpi.json"
     assert main(["identify-hysteresis", str(bench_dir / "hyst-ramp-40s"), "--json",

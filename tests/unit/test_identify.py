@@ -103,6 +103,7 @@ def _read_bench(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return data[:, 0], data[:, 1], data[:, 2]
 
 
+@pytest.mark.slow  # 150 s record; identification is checked fast on synthetic records
 @pytest.mark.skipif(not BENCH_CSV.exists(), reason=f"bench record {BENCH_CSV} not present")
 def test_identify_bench_record() -> None:
     t, u, y = _read_bench(BENCH_CSV)
