@@ -203,7 +203,11 @@ def initial_state(run: MeasuredRun) -> InitialState:
         s0 = float(np.clip(run["istroke"][0], -1.0, 1.0))
     else:
         s0 = 0.0
-    return InitialState(range=int(rng), direction=direction, istroke=s0)
+    # the plate's hysteresis memory: consistent with the first command and the initial stroke
+    # (the bench's history is unknown; a monotone approach from 0 with the recorded command
+    # started the bench's -0.72 stroke 0.0025 off, which a calibration absorbed in C_L)
+    u0 = float(np.clip(run["u_stroke"][0], -1.0, 1.0)) if run.has("u_stroke") else None
+    return InitialState(range=int(rng), direction=direction, istroke=s0, u_stroke=u0)
 
 
 def rig_params(run: MeasuredRun, params: Params) -> Params:

@@ -706,6 +706,40 @@ class MPIModel:
         u0 = float(self.inverse().apply(np.array([0.0, istroke]))[-1]) if istroke != 0.0 else 0.0
         return u0, self.memory_after(np.array([0.0, u0]))
 
+    def state_at(self, istroke: float, u: float) -> FloatArray:
+        """A play memory in which command ``u`` holds the output at ``istroke``.
+
+        For a measured run whose history is unknown but whose first command and stroke are:
+        the memory after the path ``0 → u_a → u`` whose output is ``istroke``, ``u_a`` found by
+        bisection over [−1, 1] (a turning point beyond ``u`` makes the output more extreme, one
+        on the other side less, so the output after the path rises with ``u_a``). If no
+        turning point reaches ``istroke`` (a stroke outside the loop at ``u``), the closest end
+        is kept. A monotone approach (:meth:`rest_state`) would start such a run off by up to
+        the loop width.
+        """
+        u = min(max(float(u), -1.0), 1.0)
+
+        def after(u_a: float) -> tuple[FloatArray, float]:
+            path = np.array([0.0, u_a, u])
+            z = self.memory_after(path)
+            return z, float(self.apply(np.array([u]), z)[-1])
+
+        lo, hi = -1.0, 1.0
+        z, y = after(lo)
+        if y >= istroke:
+            return z
+        z_hi, y_hi = after(hi)
+        if y_hi <= istroke:
+            return z_hi
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            z_mid, y_mid = after(mid)
+            if y_mid < istroke:
+                lo = mid
+            else:
+                hi, z_hi = mid, z_mid
+        return z_hi
+
     def inverse(self) -> MPIInverse:
         """Closed-form inverse Γ⁻¹ (PHYSICS.md §2.6)."""
         r_i, w_hi = _invert_play_weights(self.r, self.w_h)

@@ -33,18 +33,31 @@ class SwashPlate:
     istroke0
         Initial stroke; the hysteresis memory is set so the plate rests there with command
         ``u`` such that Γ[u] = istroke0 along the initial loading curve.
+    u0
+        The command known to hold the plate at ``istroke0`` (a measured run's first valve
+        command), or ``None`` (:meth:`reset`).
     """
 
     __slots__ = ("_mpi", "_stream", "_a", "_b", "x", "v", "y", "u", "_u_in")
 
-    def __init__(self, sw: SwashParams, dt_s: float, istroke0: float = 0.0) -> None:
+    def __init__(self, sw: SwashParams, dt_s: float, istroke0: float = 0.0,
+                 u0: float | None = None) -> None:
         self._mpi = mpi_from_params(sw)
         self._a, self._b = servo_discrete(sw, dt_s)
-        self.reset(istroke0)
+        self.reset(istroke0, u0)
 
-    def reset(self, istroke0: float = 0.0) -> None:
-        """Put the plate at rest at ``istroke0`` (:meth:`MPIModel.rest_state`)."""
-        u0, z0 = self._mpi.rest_state(istroke0)
+    def reset(self, istroke0: float = 0.0, u0: float | None = None) -> None:
+        """Put the plate at rest at ``istroke0``.
+
+        Without ``u0``: after a monotone approach from 0 (:meth:`MPIModel.rest_state`). With
+        ``u0``, the command known to hold it there (a measured run's first valve command): the
+        memory in which ``u0`` gives ``istroke0`` (:meth:`MPIModel.state_at`).
+        """
+        if u0 is None:
+            u0, z0 = self._mpi.rest_state(istroke0)
+        else:
+            u0 = min(max(float(u0), -1.0), 1.0)
+            z0 = self._mpi.state_at(istroke0, u0)
         self._stream = self._mpi.stream(z0)
         self.u = u0
         self.y = float(self._mpi.apply(np.array([u0]), z0)[-1])

@@ -58,11 +58,16 @@ class InitialState:
         +1 forward (FOR engaged), -1 reverse (REV), 0 neutral.
     istroke
         Stroke, dimensionless.
+    u_stroke
+        The valve command that holds the plate at ``istroke`` (a measured run's first
+        command), or ``None``: the plate's memory is then that of a monotone approach from 0
+        (:class:`hmt_mj.plant.swash.SwashPlate`).
     """
 
     range: int = 0
     direction: int = 1
     istroke: float = 0.0
+    u_stroke: float | None = None
 
     def __post_init__(self) -> None:
         if self.range not in (0, 1, 2, 3, 4):
@@ -345,7 +350,7 @@ def _simulate(
                 else np.full(n, math.nan))
 
     data = mujoco.MjData(m)
-    swash = SwashPlate(p.swash, plant_dt, initial.istroke)
+    swash = SwashPlate(p.swash, plant_dt, initial.istroke, initial.u_stroke)
     hsu = HsuCoupling(hm, data, swash.x)
     hyd = ClutchHydraulics(p.clutch, p.supply, len(CLUTCHES), plant_dt)
     hyd.p_line = p.supply.line_pressure_pa + p.supply.pump_disp_m3_rad * float(w_in_set[0]) / (

@@ -79,6 +79,28 @@ def test_bench_replay_errors(bench_dir: Path, name: str):
     assert shift_time(run) == pytest.approx(0.5, abs=2e-3)
 
 
+STROKE_NOISE = 0.002
+"""Stroke sensor noise, 1 σ (shared/bench-cases/INDEX.md)."""
+
+
+@pytest.mark.parametrize("case", ["bench", "bench-cases/none"])
+@pytest.mark.parametrize("name", SUBSHIFTS)
+def test_replay_starts_at_the_measured_stroke(shared_dir: Path, case: str, name: str):
+    """Before the shift the replayed stroke follows the bench's to its sensor noise.
+
+    The bench's history is unknown; its first valve command and stroke fix the hysteresis
+    memory (MPIModel.state_at). Started as a monotone approach from 0 under the recorded
+    command, the plate sat up to 7e-4 off (pre-shift RMS residual up to 0.0034), which a
+    calibration then read as HSU leakage.
+    """
+    run = load_run(shared_dir / case / f"{name}.json")
+    r = replay(run)
+    before = np.asarray(run.time_s) < 0.45  # the command comes at 0.5 s
+    e = np.asarray(r["istroke"])[before] - np.asarray(run["istroke"])[before]
+    # white noise of σ has an RMS of σ; 450 samples estimate it to ~3 % (1.1 σ is 3 s.e.)
+    assert float(np.sqrt(np.mean(e ** 2))) < 1.1 * STROKE_NOISE
+
+
 def test_residual_analysis_of_the_bench_sag(bench_dir: Path):
     """The line-pressure residual is shift-locked, negative, not white."""
     run = load_run(bench_dir / "subshift-12-100nm.json")

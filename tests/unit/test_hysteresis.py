@@ -397,3 +397,25 @@ def test_load_rejects_bad_file(
 def test_load_missing_file(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="cannot read MPI model file"):
         load(tmp_path / "absent.json")
+
+
+@pytest.mark.parametrize("istroke, u", [(-0.72, -0.73977), (0.5, 0.52), (0.45, 0.47), (0.01, 0.0)])
+def test_state_at_holds_the_output_under_the_given_command(model, istroke, u):
+    # Inside the loop at u (all four are: the branch gap there is ~0.05, PHYSICS.md §3.1), a
+    # measured run's first command and stroke fix a memory (the replay started
+    # the bench's -0.72 stroke off by assuming a monotone approach): in it, the command gives
+    # the stroke, and holding the command keeps it (the operator is rate-independent).
+    z = model.state_at(istroke, u)
+    y = model.apply(np.full(50, u), z)
+    np.testing.assert_allclose(y, istroke, atol=1e-9)
+    # the memory is admissible (|z_i − z_j| <= |r_i − r_j|, PHYSICS.md §2.1): the inverse is exact
+    assert admissible_memory_error(model.r, z) is None
+
+
+def test_state_at_outside_the_loop_keeps_the_closest_end(model):
+    # a stroke the command cannot hold from any turning point: the nearest reachable one
+    z = model.state_at(0.9, 0.0)
+    y = float(model.apply(np.array([0.0]), z)[-1])
+    reach = [float(model.apply(np.array([0.0]), model.memory_after(np.array([0.0, a, 0.0])))[-1])
+             for a in (-1.0, 1.0)]
+    assert y == pytest.approx(max(reach))
