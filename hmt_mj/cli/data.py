@@ -121,6 +121,8 @@ def cmd_diagnose(args: Any) -> int:
         obj["files"] = {k: str(v) for k, v in paths.items()}
         dump_json(obj)
         return 0
+    for f in d.findings:
+        print(f"finding: {f}")
     print_kv({"accepted": d.accepted, "wall_s": d.wall_s, "workers": d.workers}, "diagnosis")
     print_table([{"rank": i + 1, "effect": c.name, "gain_cv": c.gain_cv,
                   "delta_bic": c.delta_bic, "own_gain": c.output_gain, "accepted": c.accepted,

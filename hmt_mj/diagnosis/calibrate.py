@@ -499,11 +499,49 @@ class CalibrationResult:
                                           <= 1e-3 * (f.hi - f.lo))})
         return rows
 
+    def findings(self) -> list[str]:
+        """What the fit says about the declared physics (:func:`findings` of :meth:`table`)."""
+        return findings(self.table())
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (no arrays of residuals)."""
-        return {"parameters": self.table(), "cost": self.cost, "cost0": self.cost0,
+        return {"parameters": self.table(), "findings": self.findings(),
+                "cost": self.cost, "cost0": self.cost0,
                 "n_residuals": self.n_residuals, "tau": self.tau, "n_sims": self.n_sims,
                 "wall_s": self.wall_s, "status": self.status.value, "message": self.message}
+
+
+def findings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Findings of a fit: every parameter that ends at a bound or whose interval is infinite.
+
+    A fitted parameter at a bound means that the model cannot reach the data inside the
+    physically valid range: the declared physics cannot fit these runs (something the model
+    lacks is being absorbed). An infinite (or undefined) interval means the runs do not
+    identify it. Each is one sentence; an empty list means neither happened.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        :meth:`CalibrationResult.table` rows (``parameter``, ``value``, ``unit``, ``lo``,
+        ``hi``, ``stderr``, ``ci95_lo``, ``ci95_hi``); "at a bound" is within 1e-3 of the
+        range, as in the table's ``at_bound``.
+    """
+    out = []
+    for r in rows:
+        key, v, lo, hi = r["parameter"], float(r["value"]), float(r["lo"]), float(r["hi"])
+        unit = r.get("unit", "")
+        unit = "" if unit in ("", "1") else f" {unit}"  # dimensionless: no unit
+        tol = 1e-3 * (hi - lo)
+        at_lo, at_hi = v - lo <= tol, hi - v <= tol
+        if at_lo or at_hi:
+            side = "lower" if at_lo else "upper"
+            out.append(f"the declared physics cannot fit these runs: {key} sits at its {side} "
+                       f"bound ({v:.4g}{unit}, bounds [{lo:.4g}, {hi:.4g}])")
+        ci = (float(r.get("ci95_lo", math.nan)), float(r.get("ci95_hi", math.nan)))
+        se = float(r.get("stderr", math.nan))
+        if not (math.isfinite(se) and all(math.isfinite(c) for c in ci)):
+            out.append(f"these runs do not identify {key}: its 95 % interval is infinite")
+    return out
 
 
 def intervals(jac: np.ndarray, residual: np.ndarray, tau: float,

@@ -49,6 +49,7 @@ from hmt_mj.diagnosis.calibrate import (
     FreeParameter,
     Objective,
     calibrate,
+    findings,
     free_parameter,
     informative_channels,
     set_values,
@@ -308,6 +309,10 @@ class Diagnosis:
     summary: str = ""
     wall_s: float = 0.0
     workers: int = 1
+    findings: tuple[str, ...] = ()
+    """What the declared-parameter baseline says about the declared physics: every declared
+    parameter that ended at a bound or whose interval is infinite
+    (:func:`hmt_mj.diagnosis.calibrate.findings`). The ranking is built on that baseline."""
 
     def channel_table(self) -> list[dict[str, Any]]:
         """Per run and channel: error before and after (RMS, NRMS, NCCP), display units."""
@@ -335,6 +340,7 @@ class Diagnosis:
                     "ljung_box_p_before": self.residual_before[k][c].ljung_box.p[0],
                     "ljung_box_p_after": self.residual_after[k][c].ljung_box.p[0]})
         return {"accepted": self.accepted, "summary": self.summary, "runs": list(self.runs),
+                "findings": list(self.findings),
                 "rule": dict(RULE),
                 "baseline": self.baseline.to_dict(),
                 "ranking": [c.to_dict() for c in self.ranking],
@@ -502,6 +508,9 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     _CTX["x_base"] = dict(zip(base_d["keys"], base_d["x"], strict=True))
     say(f"baseline: cost {base_d['cost0']:.4g} -> {base_d['cost']:.4g} "
         f"({base_d['n_sims']} replays, {base_d['wall_s']:.1f} s)")
+    base_findings = tuple(baseline_findings(base_d))
+    for f in base_findings:
+        say(f"baseline: finding: {f}")
     m_eff = base_d["m"] / max(base_d["tau"], 1.0)
     # 3. candidates
     pool = _pool(min(workers, len(cands)))
@@ -540,14 +549,27 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     after = [compare(r, res) for r, res in zip(runs_l, after_res, strict=True)]
     resid_after = [analyse(r, res, chans) for r, res in zip(runs_l, after_res, strict=True)]
     summary = _summary(accepted, ranked, resid_after, runs_l)
+    if base_findings:
+        summary = (f"Before any ranking: {'; '.join(base_findings)}. The ranking below is built "
+                   "on this declared-parameter baseline. " + summary)
     _CTX.clear()
     return Diagnosis(runs=tuple(r.name for r in runs_l), accepted=accepted,
+                     findings=base_findings,
                      ranking=tuple(ranked), baseline=baseline, params_after=p_after,
                      before=before, after=after, residual_before=resid_before,
                      residual_after=resid_after, results_before=before_res,
                      results_after=after_res, measured=runs_l, channels=tuple(chans),
                      summary=summary, wall_s=time.perf_counter() - t_wall,
                      workers=1 if pool is None else min(workers, len(cands)))
+
+
+def baseline_findings(d: Mapping[str, Any]) -> list[str]:
+    """:func:`hmt_mj.diagnosis.calibrate.findings` of a fit's plain-data result."""
+    rows = [{"parameter": k, "value": x, "unit": u, "lo": b[0], "hi": b[1], "stderr": se,
+             "ci95_lo": ci[0], "ci95_hi": ci[1]}
+            for k, x, u, b, se, ci in zip(d["keys"], d["x"], d["units"], d["bounds"],
+                                          d["stderr"], d["ci95"], strict=True)]
+    return findings(rows)
 
 
 def _summary(accepted: str | None, ranked: Sequence[Candidate],

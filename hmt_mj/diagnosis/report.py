@@ -150,8 +150,11 @@ def write_report(d: Diagnosis, out_dir: str | os.PathLike[str], *,
                              overlays=[("measured", run), ("model_before", d.results_before[k])])
             if got is not None:
                 paths[f"recording_{run.name}"] = got
-    md = [f"# Diagnosis of {', '.join(d.runs)}\n",
-          f"**Verdict.** {d.summary}\n",
+    md = [f"# Diagnosis of {', '.join(d.runs)}\n"]
+    if d.findings:
+        md += ["## Findings on the declared physics (before the ranking)\n",
+               *[f"* {f}" for f in d.findings], ""]
+    md += [f"**Verdict.** {d.summary}\n",
           f"Accepted effect: **{d.accepted or 'none'}**. Rule: held-out gain ≥ "
           f"{100 * RULE['min_gain_cv']:.0f} %, ΔBIC ≤ {RULE['max_delta_bic']:.0f}, own-channel "
           f"gain ≥ {100 * RULE['min_output_gain']:.0f} % (docs/diagnosis.md). Wall time "

@@ -111,6 +111,8 @@ def test_torque_ripple_outside_the_library_is_unexplained(tmp_path: Path):
     obj = d.to_dict()
     json.dumps(obj)
     assert obj["accepted"] is None
+    # issue 11: the baseline's findings are part of the result (a list, maybe empty)
+    assert isinstance(obj["findings"], list) and obj["findings"] == list(d.findings)
     assert {"name", "parameters", "gain_cv", "delta_bic"} <= set(obj["ranking"][0])
     assert {"channel", "rms_before", "rms_after"} <= set(obj["channels"][0])
 

@@ -13,6 +13,7 @@ from scipy import optimize
 
 from hmt_mj.diagnosis import calibrate as cal
 from hmt_mj.diagnosis.calibrate import FreeParameter, calibrate
+from hmt_mj.diagnosis.diagnose import baseline_findings
 from hmt_mj.params import Params
 
 A = np.array([1.0, 2.0, -1.5, 0.5])
@@ -76,3 +77,51 @@ def test_intervals_at_the_solution_on_a_linear_residual():
     assert res.x[0] == pytest.approx(X_TRUE - (A @ e) / (A @ A), abs=1e-6)
     lo, hi = res.ci95[0]
     assert lo < res.x[0] < hi
+
+
+def test_a_parameter_at_a_bound_is_a_finding():
+    # issue 11: the optimum of r = A·(x − 0.30) lies beyond the upper bound 0.20, so the fit
+    # ends on it: the declared physics cannot reach the data inside the valid range
+    class Beyond(LinearObjective):
+        def residual(self, x):
+            self.n_sims += 1
+            r = A * (float(x[0]) - 0.30)
+            self.trace.append(float(r @ r))
+            return r
+
+    res = calibrate([], [_free()], objective=Beyond(_free()), search_evals=8, max_nfev=20)
+    assert res.x[0] == pytest.approx(0.20, rel=1e-3)
+    found = res.findings()
+    assert any("clutch.mu sits at its upper bound" in f for f in found), found
+    assert res.to_dict()["findings"] == found
+
+
+def test_an_unidentified_parameter_is_a_finding():
+    # a residual that does not depend on the parameter: zero Jacobian, infinite interval
+    class Flat(LinearObjective):
+        def residual(self, x):
+            self.n_sims += 1
+            r = np.array([0.01, -0.02, 0.015, 0.005])
+            self.trace.append(float(r @ r))
+            return r
+
+    res = calibrate([], [_free()], objective=Flat(_free()), search_evals=0)
+    assert any("do not identify clutch.mu" in f for f in res.findings()), res.findings()
+
+
+def test_findings_of_a_clean_fit_are_empty():
+    rows = [{"parameter": "clutch.mu", "value": 0.1, "unit": "1", "lo": 0.05, "hi": 0.2,
+             "stderr": 0.001, "ci95_lo": 0.098, "ci95_hi": 0.102}]
+    assert cal.findings(rows) == []
+    rows[0]["value"] = 0.05
+    assert cal.findings(rows) == [
+        "the declared physics cannot fit these runs: clutch.mu sits at its lower bound "
+        "(0.05, bounds [0.05, 0.2])"]
+
+
+def test_diagnosis_baseline_findings_from_the_fit_record():
+    d = {"keys": ["hsu.leakage_m3_s_pa"], "x": [1.5e-12], "units": ["m³/(s·Pa)"],
+         "bounds": [[1.5e-12, 6e-12]], "stderr": [1e-13], "ci95": [[1.3e-12, 1.7e-12]]}
+    assert baseline_findings(d) == [
+        "the declared physics cannot fit these runs: hsu.leakage_m3_s_pa sits at its lower "
+        "bound (1.5e-12 m³/(s·Pa), bounds [1.5e-12, 6e-12])"]
