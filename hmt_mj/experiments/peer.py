@@ -6,7 +6,7 @@ The rig (``mjcf/coupled_clutches.xml``) is four 1 kg·m² inertias in a row,
 
 with the three clutches added by :func:`hmt_mj.plant.clutch.add_clutch`, so the check exercises
 exactly the clutch code the HMT model uses. Inputs (see
-``/work/shared/peers/coupled-clutches/README.md``):
+``shared/peers/coupled-clutches/README.md``):
 
 * drive torque on J1: ``tau = 10 sin(2π·5·t)`` [N·m];
 * clutch1: ``u1 = sin(2π·0.2·t + 1.57)`` (phase 1.57, *not* π/2, as in both reference CSVs);

@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import sys
 import tempfile
 import warnings
@@ -33,9 +32,10 @@ from hmt_mj.io.measurement import (
     load_run,
     save_run,
 )
+from hmt_mj.resources import shared_dir
 from hmt_mj.units import BAR_TO_PA, RPM_TO_RAD_S
 
-SHARED = os.environ.get("HMT_MJ_SHARED") or Path(__file__).resolve().parents[2].parent / "shared"
+SHARED = shared_dir() or Path("shared-not-found")
 BENCH = Path(SHARED) / "bench"
 BENCH_RUNS = sorted(p.stem for p in BENCH.glob("*.json")) if BENCH.is_dir() else []
 needs_bench = pytest.mark.skipif(
