@@ -658,16 +658,26 @@ def load_params(path: str | Path | None = None, base: Params | None = None) -> P
     base = base or Params()
     if path is None:
         return base
+    return base.replace(read_toml(path, "parameter file"), origin=str(Path(path)))
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """The TOML document at ``path``; ``what`` names it in the error (``"parameter file"``).
+
+    Raises
+    ------
+    InputError
+        Naming the file if it cannot be read or is not valid TOML.
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise InputError(f"{path}: cannot read parameter file ({exc.strerror})") from None
+        raise InputError(f"{path}: cannot read {what} ({exc.strerror})") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: not valid TOML ({exc})") from None
-    return base.replace(data, origin=str(path))
 
 
 

@@ -62,16 +62,3 @@ def shared_dir() -> Path | None:
         if c.is_dir():
             return c
     return None
-
-
-def require_shared(*parts: str) -> Path:
-    """A path inside ``shared/``; raises :class:`InputError` naming where it looked if missing."""
-    sd = shared_dir()
-    if sd is None:
-        raise InputError("shared/ folder not found; looked in "
-                         + ", ".join(str(c) for c in shared_candidates())
-                         + f" (set {SHARED_ENV})")
-    p = sd.joinpath(*parts)
-    if not p.exists():
-        raise InputError(f"{p}: not found in the shared/ folder {sd}")
-    return p

@@ -50,10 +50,6 @@ def table_lines(rows: Sequence[dict[str, Any]], title: str | None = None) -> lis
     return lines
 
 
-def kv_lines(d: dict[str, Any], title: str | None = None) -> list[str]:
-    """A metric → value table's lines."""
-    return table_lines([{"metric": k, "value": v} for k, v in d.items()], title)
-
 
 def print_table(rows: Sequence[dict[str, Any]], title: str | None = None, *,
                 file: IO[str] | None = None) -> None:

@@ -19,6 +19,7 @@ warning raises :class:`~hmt_mj.errors.SimulationError`: it is never returned as 
 from __future__ import annotations
 
 import contextlib
+import functools
 import gc
 import math
 import struct
@@ -253,6 +254,35 @@ class _Recorder:
         return self.scalars[:, k:k + len(CLUTCHES)]
 
 
+@contextlib.contextmanager
+def gc_paused() -> Iterator[None]:
+    """Pause the garbage collector for a run and restore its state however the run ends.
+
+    The loop's row lists only grow; collecting them every few thousand appends costs more than
+    the loop. A run that raises (a MuJoCo reset) must not leave the collector off for the rest
+    of the process (sweep workers, calibration replays).
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _with_gc_paused(fn: Callable[..., RunResult]) -> Callable[..., RunResult]:
+    """Run ``fn`` inside :func:`gc_paused`."""
+
+    @functools.wraps(fn)
+    def run(*args: Any, **kwargs: Any) -> RunResult:
+        with gc_paused():
+            return fn(*args, **kwargs)
+
+    return run
+
+
+@_with_gc_paused
 def simulate(
     hm: HmtModel,
     controller: Controller,
@@ -292,42 +322,6 @@ def simulate(
     SimulationError
         If MuJoCo warned or reset the simulation.
     """
-    with gc_paused():
-        return _simulate(hm, controller, duration_s=duration_s, initial=initial,
-                         w_in_rad_s=w_in_rad_s, tq_load_nm=tq_load_nm,
-                         v_target_kmh=v_target_kmh, name=name, meta=meta)
-
-
-@contextlib.contextmanager
-def gc_paused() -> Iterator[None]:
-    """Pause the garbage collector for a run and restore its state however the run ends.
-
-    The loop's row lists only grow; collecting them every few thousand appends costs more than
-    the loop. A run that raises (a MuJoCo reset) must not leave the collector off for the rest
-    of the process (sweep workers, calibration replays).
-    """
-    was_enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was_enabled:
-            gc.enable()
-
-
-def _simulate(
-    hm: HmtModel,
-    controller: Controller,
-    *,
-    duration_s: float,
-    initial: InitialState,
-    w_in_rad_s: Profile,
-    tq_load_nm: Profile,
-    v_target_kmh: Profile | None = None,
-    name: str = "run",
-    meta: dict[str, Any] | None = None,
-) -> RunResult:
-    """Run one simulation (:func:`simulate`, with the collector already paused)."""
     p = hm.params
     m = hm.model
     dt = p.sim.dt_s

@@ -80,7 +80,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -91,7 +90,7 @@ import numpy as np
 
 from hmt_mj.errors import InputError
 from hmt_mj.experiments.scenarios import SCENARIOS
-from hmt_mj.params import Params, coerce_path_value, path_field, with_paths
+from hmt_mj.params import Params, coerce_path_value, path_field, read_toml, with_paths
 
 __all__ = [
     "SUBSHIFT",
@@ -341,15 +340,7 @@ def load_spec(path: str | Path) -> SweepSpec:
         or distribution, or a value of the wrong type; the message names the file and the key.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read sweep spec ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML ({exc})") from None
-    return parse_spec(data, origin=str(path), default_name=path.stem)
+    return parse_spec(read_toml(path, "sweep spec"), origin=str(path), default_name=path.stem)
 
 
 def _flatten(origin: str, table: str, d: Any, prefix: str = "") -> dict[str, Any]:
