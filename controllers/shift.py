@@ -58,6 +58,10 @@ class ShiftTiming:
     line_pressure_pa: float
     kiss_pressure_pa: float
     residual_fraction: float = 0.01
+    load_factor: float = 1.0
+    """Clutch torque per output torque: the off-going clutch carries the output torque plus the
+    range and FOR gears' mesh losses downstream of it, ``1/(η_range·η_FOR)``
+    (:class:`hmt_mj.params.LossParams`)."""
 
     @classmethod
     def from_params(cls, p: Params) -> ShiftTiming:
@@ -66,7 +70,8 @@ class ShiftTiming:
         return cls(td_on_s=c.td_on_s, td_off_s=c.td_off_s, fill_time_s=c.fill_time_s,
                    a_dis_s=c.a_dis_s, capacity_nm=c.torque_per_pa * p.supply.line_pressure_pa,
                    line_pressure_pa=p.supply.line_pressure_pa,
-                   kiss_pressure_pa=c.kiss_pressure_pa)
+                   kiss_pressure_pa=c.kiss_pressure_pa,
+                   load_factor=1.0 / (p.losses.mesh_eta_range * p.losses.mesh_eta_direction))
 
     @property
     def t_kiss_s(self) -> float:
@@ -85,9 +90,13 @@ class ShiftTiming:
         return self.a_dis_s * math.log(self.line_pressure_pa / min(p_res, self.kiss_pressure_pa))
 
     def t_delay_s(self, load_nm: float) -> float:
-        """Off-going delay from the torque balance at output torque ``load_nm``, s."""
+        """Off-going delay from the torque balance at output torque ``load_nm``, s.
+
+        The balance is on the clutch torque, ``load_factor·load_nm`` (the gears' losses
+        between the clutch and the output).
+        """
         return torque_balance_delay(self.t_kiss_s, self.td_off_s, self.a_dis_s,
-                                    self.capacity_nm, max(load_nm, 1e-3))
+                                    self.capacity_nm, max(self.load_factor * load_nm, 1e-3))
 
     def t_stroke_hold_s(self, t_delay_s: float) -> float:
         """Stroke hold t_stroke_d = t_delay + td_off + t_zero (paper eq. 26), s."""

@@ -182,8 +182,10 @@ class InertiaParams(ParamsBase):
     :class:`VehicleParams`.
     """
 
-    input_kgm2: float = sourced(0.40, ASSUMED + ": traction-motor rotor plus input shaft",
-                                "kg·m²", lo=0.0, lo_open=True)
+    input_kgm2: float = sourced(
+        0.05, ASSUMED + ": HMT input shaft with the sun S1 carrier hub, on the HMT side of the "
+        "input torque sensor (the traction motor's rotor is DriveParams.rotor_inertia_kgm2; "
+        "together 0.40 kg·m² as before)", "kg·m²", lo=0.0, lo_open=True)
     pump_kgm2: float = sourced(0.010, ASSUMED + ": 45 cm³/rev axial piston unit", "kg·m²",
                                lo=0.0, lo_open=True)
     motor_kgm2: float = sourced(0.010, ASSUMED + ": 45 cm³/rev axial piston unit", "kg·m²",
@@ -335,6 +337,10 @@ class DriveParams(ParamsBase):
         lo=0.0, lo_open=True)
     torque_limit_nm: float = sourced(1500.0, "assumed: traction motor peak torque", "N·m",
                                      lo=0.0, lo_open=True)
+    rotor_inertia_kgm2: float = sourced(
+        0.35, "assumed: traction motor's rotor, on the motor side of the input torque sensor "
+        "(MEASUREMENT_FORMAT.md: the sensor sits on the input shaft between the rotor and the "
+        "HMT); lumped with InertiaParams.input_kgm2 into the input joint", "kg·m²", lo=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -546,6 +552,62 @@ def validate_effect(name: str, values: Mapping[str, Any],
     return {"enabled": enabled, **vals}
 
 
+MESH = ("assumed: one external spur/helical mesh at load, 0.98-0.995 (typical range for "
+        "ground, oil-lubricated gears, e.g. Niemann/Winter, Maschinenelemente II; ISO/TR 14179)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class LossParams(ParamsBase):
+    """Mechanical losses of the nominal model (PHYSICS.md eqs (1)–(5) and §5 item 6).
+
+    They are declared physics, always on (:mod:`hmt_mj.plant.losses` puts each into MuJoCo):
+
+    * the HSU's mechanical-hydraulic efficiencies η_pm, η_mm (eqs (2), (4)), applied by the
+      direction of power flow: a unit that pumps needs ``|T_ideal|/η`` on its shaft, one that
+      motors delivers ``η·|T_ideal|``; the loss always takes power out;
+    * gear-mesh efficiencies of the input→pump gear (η_ep, eq. (1)), motor→ring gear (η_mR,
+      eq. (4)), each mesh of the compound planetary (S1–P1, R–P1, S2–P2, on the speed relative
+      to the carrier), the range gears and the FOR/REV gears (REV through an idler: two meshes);
+    * viscous drag (bearings, seals, churning; joint damping) on every shaft;
+    * the charge pump driven by the input shaft, ``D_cp·p_line/η_cp``
+      (its displacement is :attr:`SupplyParams.pump_disp_m3_rad`).
+
+    The final reductions i_FOR·i_RGs (bevel and final drive) lie beyond the HMT output, where
+    the dynamometer loads the bench: the load and inertia it emulates are referred to the HMT
+    output, so their efficiency is part of that load, not of the rig.
+    """
+
+    hsu_pump_eta_hm: float = sourced(
+        0.94, "PHYSICS.md §3.3: η_pm 0.93-0.95 (assumed: mid value)", "1", lo=0.80, hi=1.0)
+    hsu_motor_eta_hm: float = sourced(
+        0.94, "PHYSICS.md §3.3: η_mm 0.93-0.95 (assumed: mid value)", "1", lo=0.80, hi=1.0)
+    mesh_eta_ep: float = sourced(0.99, MESH + "; input -> pump gear e_p", "1", lo=0.9, hi=1.0)
+    mesh_eta_mr: float = sourced(0.99, MESH + "; motor -> ring gear m_R", "1", lo=0.9, hi=1.0)
+    mesh_eta_planetary: float = sourced(
+        0.99, MESH + "; each planetary mesh (S1-P1, R-P1, S2-P2), on the speed relative to the "
+        "carrier", "1", lo=0.9, hi=1.0)
+    mesh_eta_range: float = sourced(0.99, MESH + "; range gear of CL1-CL4", "1", lo=0.9, hi=1.0)
+    mesh_eta_direction: float = sourced(
+        0.99, MESH + "; FOR gear pair (REV: two meshes through the idler)", "1", lo=0.9, hi=1.0)
+    drag_input_nm_s_rad: float = sourced(
+        0.003, "assumed: input shaft bearings and seal plus the sun S1, about 0.5 N·m at "
+        "1600 r/min (rolling-bearing drag torques 0.05-0.3 N·m each at this speed, SKF "
+        "friction model orders of magnitude)", "N·m·s/rad", lo=0.0, hi=0.05)
+    drag_pump_nm_s_rad: float = sourced(
+        0.005, "assumed: axial piston unit's viscous (barrel/case-oil) drag, about 1 N·m at "
+        "2000 r/min, i.e. a no-load torque of ~1 % of the 45 cm³/rev unit's rated torque",
+        "N·m·s/rad", lo=0.0, hi=0.05)
+    drag_motor_nm_s_rad: float = sourced(
+        0.005, "assumed: as the pump (same 45 cm³/rev unit)", "N·m·s/rad", lo=0.0, hi=0.05)
+    drag_gear_shaft_nm_s_rad: float = sourced(
+        0.002, "assumed: bearings and oil churning of each other gear shaft (ring, carrier, "
+        "S2, clutch shafts, sub-shift and HMT output), about 0.2-0.6 N·m at 100-300 rad/s",
+        "N·m·s/rad", lo=0.0, hi=0.05)
+    charge_pump_eta_hm: float = sourced(
+        0.85, "assumed: hydro-mechanical efficiency of a gear-type charge pump, 0.8-0.9",
+        "1", lo=0.5, hi=1.0)
+
+
 @dataclass(frozen=True, kw_only=True)
 class Params:
     """The complete, resolved parameter set of one rig."""
@@ -559,6 +621,7 @@ class Params:
     supply: SupplyParams = field(default_factory=SupplyParams)
     drive: DriveParams = field(default_factory=DriveParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
+    losses: LossParams = field(default_factory=LossParams)
     effects: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """Physical effects switched on (``[effects.NAME]`` tables, see :mod:`hmt_mj.plant.effects`);
     empty for the nominal model."""

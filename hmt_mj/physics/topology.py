@@ -45,3 +45,8 @@ def clutch_ratio(p: Params, name: str) -> tuple[str, str, float]:
         raise InputError(f"clutch: unknown clutch {name!r}; known: {', '.join(table)}")
     return table[name]
 
+
+
+SIGNAL_NAME: dict[str, str] = {"input": "in", "hmt_out": "out"}
+"""Shafts whose speed signal has a shorter name (``w_in_rad_s``, ``w_out_rad_s``), as in the
+bench format."""

@@ -474,12 +474,17 @@ class FastClutches:
         self._fl = model.tendon_frictionloss[tids[0]:tids[0] + len(tids)]
         self._flv = memoryview(self._fl)  # item writes from plain floats, no numpy conversion
         self._ten_vel = memoryview(data.ten_velocity)
-        # friction rows come in tendon order, one per tendon with a capacity > 0; the model's
-        # only friction losses must be the clutches' (checked at the first read)
-        if np.any(model.dof_frictionloss > 0.0) or np.count_nonzero(
-                model.tendon_frictionloss) > np.count_nonzero(self._fl):
-            raise InputError("FastClutches: the model has friction losses other than the "
-                             "clutches'")
+        # friction rows come after the equality rows: first one per joint with a friction loss
+        # (the mechanical losses of hmt_mj.plant.losses, which always keep one), then one per tendon
+        # with a friction loss in tendon order. Other friction-loss tendons must come after
+        # the clutches' so that the clutch rows start right after the joints' rows.
+        self._dof_rows = int(np.count_nonzero(model.dof_frictionloss > 0.0))
+        other = [i for i in np.flatnonzero(model.tendon_frictionloss > 0.0).tolist()
+                 if i not in tids]
+        if any(i < tids[0] for i in other):
+            raise InputError("FastClutches: a tendon with a friction loss comes before the "
+                             "clutches' tendons")
+        self._other_rows = len(other)
         self._engaged: list[int] = []
         self.torque: list[float] = [0.0] * self._n
         """Clutch torques (on joint a) of the last step read, N·m."""
@@ -497,13 +502,14 @@ class FastClutches:
     def read(self) -> list[float]:
         """Read the clutch torques of the step just taken into :attr:`torque` (a new list).
 
-        The friction rows follow the equality rows, one per engaged clutch in tendon order.
+        The friction rows follow the equality rows and the joints' loss rows, one per engaged
+        clutch in tendon order.
         """
         out = [0.0] * self._n
         eng = self._engaged
         if eng:
             d = self._data
-            k = d.ne
+            k = d.ne + self._dof_rows
             f = d.efc_force.tolist()  # the whole (short) row list: cheaper than a slice
             for j in eng:
                 out[j] = f[k]
@@ -522,9 +528,10 @@ class FastClutches:
             If they are not.
         """
         d = self._data
-        ne, eng = d.ne, self._engaged
+        ne, eng = d.ne + self._dof_rows, self._engaged
         ids = d.efc_id[ne:ne + len(eng)].tolist()
-        if d.nf != len(eng) or ids != [self._t0 + j for j in eng] or (
+        if d.nf != self._dof_rows + len(eng) + self._other_rows or ids != [
+                self._t0 + j for j in eng] or (
                 eng and not np.all(d.efc_type[ne:ne + len(eng)] == _FRICTION_TENDON)):
             raise InputError(f"FastClutches: friction rows {ids} are not the engaged clutches "
                              f"{eng}")

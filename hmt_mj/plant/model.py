@@ -11,6 +11,9 @@ The XML owns the topology, names and visuals. :func:`build_spec` sets every numb
 * **the clutches** CL1–CL4 (clutch shaft to sub-shift output through the range gear) and
   FOR/REV (sub-shift output to HMT output, REV through an idler), added with
   :func:`hmt_mj.plant.clutch.add_clutch`;
+* **the mechanical losses** (:mod:`hmt_mj.plant.losses`): joint damping for the viscous drags,
+  friction losses on the pump, motor, input, sub-shift output and HMT output joints and on
+  three planetary mesh tendons for the load-dependent losses;
 * **the hydrostatic unit** as a "flow" tendon ``L = c_p·q_pump − c_m·q_motor − x_leak`` (in cm³)
   with stiffness β/V: its spring force is the pressure difference ΔP, which loads the pump with
   −istroke·D_p·ΔP and drives the motor with D_m·ΔP. The leak joint's damping 1/C_L makes its
@@ -34,6 +37,7 @@ from hmt_mj.params import Params
 from hmt_mj.physics.topology import CLUTCHES, SHAFTS, clutch_ratio
 from hmt_mj.plant.clutch import add_clutch, clutch_tendon_name
 from hmt_mj.plant.effects import from_params
+from hmt_mj.plant.losses import add_losses
 from hmt_mj.resources import mjcf_path
 
 VOLUME_SCALE_M3: float = 1.0e-6
@@ -64,6 +68,8 @@ def build_spec(p: Params) -> mujoco.MjSpec:
 
     for shaft, fname in _INERTIA_FIELD.items():
         j = getattr(p.inertia, fname)
+        if shaft == "input":  # the traction motor's rotor turns with the input shaft
+            j += p.drive.rotor_inertia_kgm2
         body = spec.body(shaft)
         body.mass = 1.0
         body.inertia = [j, j, j]
@@ -123,6 +129,7 @@ def build_spec(p: Params) -> mujoco.MjSpec:
     drive.gainprm = [kv] + [0.0] * 9
     drive.biasprm = [0.0, 0.0, -kv] + [0.0] * 7
     drive.forcerange = [-p.drive.torque_limit_nm, p.drive.torque_limit_nm]
+    add_losses(spec, p)  # after the clutches: the mesh tendons follow the clutch tendons
     for effect in from_params(p.effects):
         effect.build(spec, p)
     return spec

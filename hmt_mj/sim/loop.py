@@ -35,10 +35,11 @@ import numpy as np
 from hmt_mj.errors import InputError, SimulationError
 from hmt_mj.interface import CLUTCH_NAMES, Command, Controller, Observation
 from hmt_mj.physics.kinematics import shaft_speeds
-from hmt_mj.physics.topology import CLUTCHES, SHAFTS, clutch_ratio
+from hmt_mj.physics.topology import CLUTCHES, SHAFTS, SIGNAL_NAME, clutch_ratio
 from hmt_mj.plant.clutch import FastClutches
 from hmt_mj.plant.effects import Effect, from_params
 from hmt_mj.plant.hydraulics import ClutchHydraulics
+from hmt_mj.plant.losses import LOSS_NAMES, MechanicalLosses, loss_signals
 from hmt_mj.plant.model import HmtModel, HsuCoupling, speeds_to_qvel
 from hmt_mj.plant.swash import SwashPlate
 from hmt_mj.sim.result import RunResult
@@ -117,12 +118,14 @@ def _profile(value: Profile, t: np.ndarray, name: str) -> np.ndarray:
 
 def _steady_state(hm: HmtModel, data: mujoco.MjData, hsu: HsuCoupling, init: InitialState,
                   istroke: float, w_in_target: float, tq_load: float,
-                  caps: Sequence[float]) -> None:
+                  caps: Sequence[float], losses: MechanicalLosses, p_line_pa: float) -> None:
     """Put the rig in steady state: consistent speeds, the static HSU pressure and drive torque.
 
     Accelerations are affine in the HSU pressure and the input torque, so two unknowns are
     solved from three ``mj_forward`` evaluations so that the input and output accelerate
-    neither. The input starts at the speed-loop droop that produces that torque.
+    neither. The input starts at the speed-loop droop that produces that torque. The
+    mechanical losses (``losses``) are written from each iteration's solution, so the next
+    iteration solves with them.
     """
     m = hm.model
     p = hm.params
@@ -131,7 +134,13 @@ def _steady_state(hm: HmtModel, data: mujoco.MjData, hsu: HsuCoupling, init: Ini
     d_in, d_out = hm.ids.dof["input"], hm.ids.dof["vehicle"]
     dp, tq_in = 0.0, 0.0
     kv = p.drive.speed_gain_nm_s_rad
-    for _ in range(3):
+    # clutch torques for the range- and direction-gear losses: the engaged ones carry the load
+    tq_cl = [0.0] * len(CLUTCHES)
+    if init.range:
+        tq_cl[init.range - 1] = tq_load
+    if init.direction:
+        tq_cl[4 if init.direction == 1 else 5] = tq_load
+    for _ in range(5):
         w_in = w_in_target - tq_in / kv
         slip = p.hsu.leakage_m3_s_pa * dp / p.hsu.disp_motor_m3_rad
         sp = shaft_speeds(p, w_in, istroke, init.range, init.direction, slip)
@@ -151,13 +160,15 @@ def _steady_state(hm: HmtModel, data: mujoco.MjData, hsu: HsuCoupling, init: Ini
         a0 = np.array(acc[0])
         jac = np.column_stack([(np.array(acc[1]) - a0) / 1e6, (np.array(acc[2]) - a0) / 100.0])
         dp, tq_in = np.linalg.solve(jac, -a0)
+        # the losses at this solution, for the next iteration
+        hsu.set_pressure(data, float(dp))
+        data.qfrc_applied[d_in] = tq_in
+        mujoco.mj_forward(m, data)
+        data.qfrc_applied[d_in] = 0.0
+        losses.locate_rows()
+        losses.write(float(dp), istroke, p_line_pa, tq_cl, data.qvel.tolist())
     hsu.set_pressure(data, float(dp))
     data.ctrl[hm.ids.drive] = w_in_target
-
-
-SIGNAL_NAME = {"input": "in", "hmt_out": "out"}
-"""Shafts whose speed signal has a shorter name (``w_in_rad_s``, ``w_out_rad_s``), as in the
-bench format."""
 
 
 class Plant:
@@ -198,8 +209,8 @@ class _Recorder:
 
     SCALARS = ("istroke", "u_stroke", "istroke_cmd", "p_hsu_pa", "p_line_pa", "tq_out_nm",
                "tq_in_nm", "tq_load_nm", "w_in_target_rad_s", "ctrl_state", "range",
-               "v_target_kmh")
-    PERIOD = ("istroke", "p_hsu_pa", "p_line_pa", "tq_out_nm", "tq_in_nm")
+               "v_target_kmh", "tq_drive_nm")
+    PERIOD = ("istroke", "p_hsu_pa", "p_line_pa", "tq_out_nm", "tq_in_nm", "tq_drive_nm")
     COMMAND = ("u_stroke", "istroke_cmd", "ctrl_state", "range")
 
     def __init__(self, n: int, nv: int, inputs: dict[str, np.ndarray]) -> None:
@@ -215,6 +226,10 @@ class _Recorder:
         self.tq_cl = np.empty((n, nc))
         self.tq_row = struct.Struct(f"{nc}d")
         self.tq_bytes = memoryview(self.tq_cl).cast("B")
+        self.fl = np.empty((n, len(LOSS_NAMES)))
+        """Friction losses in force over each period (:mod:`hmt_mj.plant.losses`), N·m."""
+        self.fl_row = struct.Struct(f"{len(LOSS_NAMES)}d")
+        self.fl_bytes = memoryview(self.fl).cast("B")
         self.cmd_rows: list[tuple[float, ...]] = []
         self.n_ctrl = 1
         """Plant periods per command row."""
@@ -350,8 +365,9 @@ def simulate(
     hyd.p_line = p.supply.line_pressure_pa + p.supply.pump_disp_m3_rad * float(w_in_set[0]) / (
         p.supply.relief_gain_m3_s_pa)
     hyd.set_engaged(initial.engaged())
+    losses = MechanicalLosses(hm, data)
     _steady_state(hm, data, hsu, initial, swash.x, float(w_in_set[0]), float(load_set[0]),
-                  hyd.cap)
+                  hyd.cap, losses, hyd.p_line)
 
     bank = FastClutches(m, data, CLUTCHES)
     bank.write(hyd.cap)
@@ -374,6 +390,7 @@ def simulate(
     d_veh = ids.dof["vehicle"]
     d_in, d_out, d_mot = ids.dof["input"], ids.dof["hmt_out"], ids.dof["motor"]
     j_veh = p.vehicle.inertia_at_output_kgm2
+    j_rotor = p.drive.rotor_inertia_kgm2
     act_drive, act_dyno = ids.drive, ids.dyno
     qvel = data.qvel
     # memoryviews: their items are plain floats, read and written without numpy scalars
@@ -382,12 +399,17 @@ def simulate(
     cmd.range = initial.range
     hyd.command(0.0, cmd.valves)
     mujoco.mj_forward(m, data)
+    losses.locate_rows()
     tq_cl = bank.read()
     bank_read = bank.read
     mstep = mujoco.mj_step
     t0_wall = time.perf_counter()
     cap = hyd.cap
     tq_out = float(load_set[0])
+    tq_drive = float(act_force[act_drive])
+    # the input torque sensor sits between the traction motor's rotor and the HMT
+    # (MEASUREMENT_FORMAT.md): the drive's air-gap torque less the rotor's inertia torque
+    tq_in = tq_drive
     # hot path: bound methods and plain lists; rows are appended and stacked after the run
     swash_step, hyd_step, hyd_command = swash.step, hyd.step, hyd.command
     set_stroke, pressure = hsu.set_stroke, hsu.pressure_pa
@@ -398,6 +420,8 @@ def simulate(
     qv, qv_rec, nv = memoryview(qvel), rec.qvel_flat, m.nv
     pack_per, per_bytes, per_size = rec.per_row.pack_into, rec.per_bytes, rec.per_row.size
     pack_tq, tq_bytes, tq_size = rec.tq_row.pack_into, rec.tq_bytes, rec.tq_row.size
+    pack_fl, fl_bytes, fl_size = rec.fl_row.pack_into, rec.fl_bytes, rec.fl_row.size
+    loss_write, loss_f = losses.write, losses.f
     p_cl = hyd.p
     half_dt = 0.5 * dt
     # the garbage collector is paused by simulate(): the command rows only grow; a collection
@@ -407,7 +431,6 @@ def simulate(
         # plain floats from here on (numpy scalars cost 5x per operation): memoryview items
         w_in = qv[d_in]
         p_hsu = pressure(data)
-        tq_in = act_force[act_drive]
         if i % n_ctrl == 0:
             obs.t_s = t
             obs.w_in_rad_s = w_in
@@ -427,9 +450,11 @@ def simulate(
             cmd_rows.append((cmd.u_stroke, cmd.istroke_cmd, cmd.state, cmd.range, *cmd.valves))
         # record the state at t (before advancing)
         qv_rec[i * nv:(i + 1) * nv] = qv
-        pack_per(per_bytes, i * per_size, swash.x, p_hsu, hyd.p_line, tq_out, tq_in, *p_cl, *cap)
+        pack_per(per_bytes, i * per_size, swash.x, p_hsu, hyd.p_line, tq_out, tq_in, tq_drive,
+                 *p_cl, *cap)
         pack_tq(tq_bytes, i * tq_size, *tq_cl)
         if i == n - 1:
+            pack_fl(fl_bytes, i * fl_size, *loss_f)  # the losses last in force
             break
         # advance the plant over [t, t + plant_dt]
         t1 = t + plant_dt
@@ -445,6 +470,8 @@ def simulate(
         for hook in before_step:
             hook(t, plant)
         bank_write(cap)
+        loss_write(p_hsu, hsu.stroke, hyd.p_line, tq_cl, qv)
+        pack_fl(fl_bytes, i * fl_size, *loss_f)
         ctrl[act_drive] = w_next[i]
         ctrl[act_dyno] = l_next[i]
         mstep(m, data, n_sub)
@@ -452,6 +479,8 @@ def simulate(
         for hook in after_step:
             hook(t1, plant)
         tq_out = j_veh * qacc[d_veh] + l_next[i]
+        tq_drive = act_force[act_drive]
+        tq_in = tq_drive - j_rotor * qacc[d_in]
         if abs(data.time - t1) > half_dt:
             check_warnings(data)
             raise SimulationError(f"MuJoCo reset the simulation at t = {t:.6f} s "
@@ -501,6 +530,11 @@ def _assemble(hm: HmtModel, rec: _Recorder, t: np.ndarray, name: str, wall_s: fl
         sig[f"slip_{low}_rad_s"] = (rec.qvel[:, hm.ids.dof[ja]]
                                     - ratio * rec.qvel[:, hm.ids.dof[jb]])
     sig["v_vehicle_kmh"] = p.vehicle.speed_kmh(sig["w_vehicle_rad_s"])
+    # mechanical losses: the friction losses written, the leak flow, and the loss powers
+    for k, lname in enumerate(LOSS_NAMES):
+        sig[f"fl_{lname}_nm"] = rec.fl[:, k].copy()
+    sig["q_hsu_leak_m3_s"] = rec.qvel[:, hm.ids.leak_dof] * 1e-6  # the leak joint: cm³/s
+    sig.update(loss_signals(sig, p))
     meta = {"scenario": name, "wall_time_s": wall_s, "dt_s": p.sim.dt_s,
             "plant_dt_s": p.sim.plant_dt_s,
             "initial": {"range": initial.range, "direction": initial.direction,

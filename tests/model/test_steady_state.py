@@ -12,6 +12,7 @@ import pytest
 
 from hmt_mj.experiments.steady import steady_point
 from hmt_mj.params import Params
+from hmt_mj.plant.losses import lossless
 from hmt_mj.physics.kinematics import leakage_motor_slip, operating_span, shaft_speeds, speed_ratio
 
 P = Params()
@@ -53,7 +54,9 @@ def test_hsu_pressure_statics(rng):
     # at every sub-shift (§5 item 5), against the MuJoCo model's steady state
     from hmt_mj.physics.kinematics import hsu_pressure_per_output_torque
 
+    # the lever statics are the ideal lever's: checked on the model without its mechanical
+    # losses (hmt_mj.plant.losses; with them the pressure moves by the HSU and mesh efficiencies)
     lo, hi = operating_span(P, rng)
-    pt = steady_point(P, rng, 0.5 * (lo + hi), tq_load_nm=100.0)
+    pt = steady_point(lossless(P), rng, 0.5 * (lo + hi), tq_load_nm=100.0)
     assert pt["p_hsu_pa"] == pytest.approx(100.0 * hsu_pressure_per_output_torque(P, rng),
                                            rel=0.02)
