@@ -2,19 +2,24 @@
 
 The paper's sub-shift (PHYSICS.md §1.6), for a shift from range j to range k:
 
-1. **At the synchronous stroke** the on-coming clutch's valve is commanded (t0). It fills for
-   ``td_on + t_fill`` and carries nothing before its kissing point t_S.
+1. **At the synchronous stroke** the on-coming clutch's valve is commanded (t0). It fills and
+   carries nothing before its kissing point t_S.
 2. **Torque balance.** The off-going valve is commanded ``t_delay`` after t0, the smallest delay
    for which ``T_off(t) + T_on(t) >= T_load`` at every t (:func:`hmt_mj.physics.timing.
    torque_balance_delay`): ``t_delay = t_S − td_off − a_dis·ln(T_cap/T_load)``, evaluated for
-   the present output torque.
+   the present output torque. This is the paper's balance, with the paper's gross capacity law
+   and the two constants its published delays imply (``[tcu]``, :class:`hmt_mj.params.
+   TcuParams`: t_S = 0.3366 s, a_dis = 72.8 ms); it is evaluated on the clutch torque, the
+   output torque over the range and FOR gears' mesh efficiencies (the losses between the
+   clutch and the output, :mod:`hmt_mj.plant.losses`).
 3. **Stroke hold.** The stroke stays at the synchronous point for
    ``t_stroke_d = t_delay + td_off + t_zero`` (paper eq. 26), where ``t_zero`` is the time the
-   off-going pack needs after its valve switches until its capacity is gone (below
-   ``residual_fraction`` of its line-pressure capacity): while it still has capacity, moving
-   the stroke makes the two clutches fight. With the pack's fade-out below the kissing pressure
-   (:mod:`hmt_mj.plant.hydraulics`: capacity k·P²/P_kiss there) this is
-   ``a_dis·ln(P_line/P_res)`` with ``P_res = sqrt(residual_fraction·P_line·P_kiss)``.
+   off-going pack needs after its valve switches until its capacity is gone: while it still
+   has capacity, moving the stroke makes the two clutches fight. The TCU's ``t_zero`` is the
+   paper's (``[tcu] t_zero_s``: 0.42 s − 0.11 s − 0.02 s = 0.29 s from its published hold
+   and delay); the nominal plant's pack opens 0.255 s after its valve switches (its dumping
+   pressure reaches the spring preload, ``a_dis·ln(P_line/P_kiss)``,
+   :mod:`hmt_mj.plant.hydraulics`), so the hold ends after the pack has opened.
 4. Then the stroke reverses along the new range's speed-ratio line.
 
 Upshifts 1→2→3→4 and downshifts 4→3→2→1 use the same sequence.
@@ -38,7 +43,7 @@ from hmt_mj.physics.kinematics import (
     sync_stroke,
     zero_stroke_odd,
 )
-from hmt_mj.physics.timing import oncoming_kiss_time, torque_balance_delay
+from hmt_mj.physics.timing import torque_balance_delay
 
 DRIVE, FILL, RELEASE = 0, 1, 2
 STATES = {DRIVE: "drive", FILL: "shift: on-coming filling, off-going held",
@@ -52,12 +57,12 @@ class ShiftTiming:
 
     td_on_s: float
     td_off_s: float
-    fill_time_s: float
+    t_kiss_s: float
+    """On-coming kissing time after the command the balance assumes, t_S, s."""
     a_dis_s: float
     capacity_nm: float
-    line_pressure_pa: float
-    kiss_pressure_pa: float
-    residual_fraction: float = 0.01
+    t_zero_s: float
+    """Time from the off-going valve switching until its capacity is gone, s."""
     load_factor: float = 1.0
     """Clutch torque per output torque: the off-going clutch carries the output torque plus the
     range and FOR gears' mesh losses downstream of it, ``1/(η_range·η_FOR)``
@@ -67,27 +72,10 @@ class ShiftTiming:
     def from_params(cls, p: Params) -> ShiftTiming:
         """The timing a TCU calibrated on rig ``p`` uses."""
         c = p.clutch
-        return cls(td_on_s=c.td_on_s, td_off_s=c.td_off_s, fill_time_s=c.fill_time_s,
-                   a_dis_s=c.a_dis_s, capacity_nm=c.torque_per_pa * p.supply.line_pressure_pa,
-                   line_pressure_pa=p.supply.line_pressure_pa,
-                   kiss_pressure_pa=c.kiss_pressure_pa,
+        return cls(td_on_s=c.td_on_s, td_off_s=c.td_off_s, t_kiss_s=p.tcu.kiss_time_s,
+                   a_dis_s=p.tcu.a_dis_s, capacity_nm=c.torque_per_pa * p.supply.line_pressure_pa,
+                   t_zero_s=p.tcu.t_zero_s,
                    load_factor=1.0 / (p.losses.mesh_eta_range * p.losses.mesh_eta_direction))
-
-    @property
-    def t_kiss_s(self) -> float:
-        """On-coming kissing time after the command, t_S = td_on + t_fill, s."""
-        return oncoming_kiss_time(self.td_on_s, self.fill_time_s)
-
-    @property
-    def t_zero_s(self) -> float:
-        """Time from the off-going valve switching until its capacity is gone, s.
-
-        ``a_dis·ln(P_line/P_res)``, ``P_res = sqrt(residual_fraction·P_line·P_kiss)``: the
-        pressure at which the fading capacity k·P²/P_kiss is ``residual_fraction`` of k·P_line.
-        """
-        p_res = math.sqrt(self.residual_fraction * self.line_pressure_pa
-                          * max(self.kiss_pressure_pa, 1.0))
-        return self.a_dis_s * math.log(self.line_pressure_pa / min(p_res, self.kiss_pressure_pa))
 
     def t_delay_s(self, load_nm: float) -> float:
         """Off-going delay from the torque balance at output torque ``load_nm``, s.
@@ -324,6 +312,9 @@ class LaunchTcu:
         self.period_s = stroke.period_s
         self.start_range = start_range
         self.leakage_correction = leakage_correction
+        # the on-coming pressure at which its piston is about to kiss: the fill's spring
+        # pressure rises to the preload, then the clamp pressure builds (plant.hydraulics)
+        self._p_touch = 0.9 * params.clutch.kiss_pressure_pa
         self.speed_kp, self.speed_ki = speed_kp, speed_ki
         self._alpha = min(1.0, self.period_s / load_filter_s)
         self.margin = upshift_margin_kmh
@@ -428,9 +419,12 @@ class LaunchTcu:
             elif down and (settled or last <= 0):
                 self._begin(t_s, k, k - 1, obs)
         if seq.holding_stroke:
-            if self.leakage_correction and t_s < seq.t0 + seq.timing.t_kiss_s - self.period_s:
+            if self.leakage_correction and seq.state == FILL and (
+                    obs.p_clutch_pa[seq.target - 1] < self._p_touch):
                 # the leakage offset follows the pressure, which settles while the on-coming
-                # clutch fills; from its kissing point on the stroke must not move (tie-up)
+                # clutch fills; from its kissing point on the stroke must not move (tie-up).
+                # The kiss is seen on the on-coming pressure, not assumed from the balance's
+                # t_S (the paper's balance constant, 0.07 s later than this plant kisses)
                 self._hold = self.sync_point(self._lower, obs, self.seq.range)
             ref = self._hold
             self._v_ref = math.nan

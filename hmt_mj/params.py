@@ -34,6 +34,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+
 from hmt_mj.errors import InputError
 from hmt_mj.units import BAR_TO_PA, CC_PER_REV_TO_M3_RAD, L_TO_M3, MM_TO_M
 
@@ -260,7 +262,7 @@ class ClutchParams(ParamsBase):
     """Wet multi-plate clutch pack and its on/off valve (PHYSICS.md §1.6, §3.3).
 
     One pack design serves CL1–CL4 and FOR/REV. Torque capacity once the pack is clamped is
-    N·μ·R_eff·A·P (PHYSICS.md eq. 22).
+    N·μ·R_eff·A·(P − P_kiss) (PHYSICS.md eq. 22 on the net clamp pressure, §3.3).
     """
 
     faces: int = sourced(8, ASSUMED, "1", lo=1, integer=True)
@@ -272,21 +274,31 @@ class ClutchParams(ParamsBase):
         math.pi * (0.090**2 - 0.060**2), ASSUMED + ": piston 90/60 mm, 141 cm²", "m²",
         lo=0.0, lo_open=True)
     kiss_pressure_pa: float = sourced(
-        0.6 * BAR_TO_PA, ASSUMED + ": return spring preload 0.6-1.0 bar; 0.6 bar puts the "
-        "off-going pack's opening a_dis·ln(20/0.6) = 0.255 s after its release, which with the "
-        "torque-balance delay gives the paper's stroke holds of 0.42/0.46 s", "Pa", lo=0.0)
+        0.6 * BAR_TO_PA, ASSUMED + ": return spring preload 0.6-1.0 bar; only the pressure above "
+        "it clamps the plates (net clamp pressure P - P_kiss). 0.6 bar puts the off-going "
+        "pack's opening a_dis·ln(20/0.6) = 0.255 s after its release: with the torque-balance "
+        "delay, stroke holds of 0.385/0.465 s at 100/300 N·m (paper: 0.42/0.46 s)", "Pa",
+        lo=0.0)
     clearance_m: float = sourced(1.75 * MM_TO_M, ASSUMED + ": pack clearance 1.5-2 mm, fill "
                                  "volume about 25 cm³", "m", lo=0.0, lo_open=True)
     td_on_s: float = sourced(0.07, PAPER + ": on-coming valve delay (piston fill start)", "s",
                              lo=0.0)
     td_off_s: float = sourced(0.02, PAPER + ": off-going valve delay", "s", lo=0.0)
     fill_time_s: float = sourced(
-        0.2666, "derived: kissing point t_S = 0.3366 s after the command (PHYSICS.md §1.6, from "
-        "the paper's t_delay pair) minus td_on 0.07 s", "s", lo=0.0, lo_open=True)
-    a_dis_s: float = sourced(0.0728, "derived: PHYSICS.md §1.6, 0.08 s / ln 3 from the paper's "
-                             "t_delay pair", "s", lo=0.0, lo_open=True)
+        0.20, "measured: the paper's bench runs (shared/bench/subshift-12-*.csv): the on-coming "
+        "pressure leaves the return spring's plateau 0.27 s after the command, i.e. td_on "
+        "0.07 s + fill 0.20 s (PHYSICS.md §1.6's t_S = 0.34 s is what the paper's t_delay "
+        "pair implies through the gross law: the TCU's belief, TcuParams.kiss_time_s)", "s",
+        lo=0.0, lo_open=True)
+    a_dis_s: float = sourced(0.0728, "PHYSICS.md §3.3: 72.8 ms (derived there, §1.6, 0.08 s / "
+                             "ln 3 from the paper's t_delay pair)", "s", lo=0.0, lo_open=True)
     a_eng_s: float = sourced(0.050, ASSUMED + ": engagement pressure rise time constant", "s",
                              lo=0.0, lo_open=True)
+    ring_time_s: float = sourced(
+        0.015, "assumed: lag of the piston pressure behind the valve's after the kissing point, "
+        "while the seal ring and the plates' compliance take up the first clamp force (the "
+        "paper's AMESim clutch model gives the rubber ring a nonlinear stiffness; on the bench "
+        "runs the on-coming pressure leaves the spring plateau over 10-20 ms)", "s", lo=0.0)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -308,6 +320,15 @@ class ClutchParams(ParamsBase):
     def torque_per_pa(self) -> float:
         """Torque capacity per Pa of clamp pressure, N·μ·R_eff·A, in N·m/Pa."""
         return self.faces * self.mu * self.r_eff_m * self.piston_area_m2
+
+    def capacity_nm(self, p_pa: Any) -> Any:
+        """Torque capacity of a clamped pack at piston pressure ``p_pa``, N·m.
+
+        ``N·μ·R_eff·A·max(P − P_kiss, 0)``: only the pressure above the return spring's preload
+        clamps the plates (PHYSICS.md eq. 22 on the net clamp pressure, §3.3). Works on floats
+        and arrays.
+        """
+        return self.torque_per_pa * np.maximum(np.asarray(p_pa) - self.kiss_pressure_pa, 0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -552,6 +573,32 @@ def validate_effect(name: str, values: Mapping[str, Any],
     return {"enabled": enabled, **vals}
 
 
+@dataclass(frozen=True, kw_only=True)
+class TcuParams(ParamsBase):
+    """The paper's TCU's model of its clutches: the constants of its torque balance and hold.
+
+    The paper computes the off-going delay from its eqs (23)–(25), which carry the gross
+    capacity law N·μ·R_eff·A·P. Its two published delays (0.11 s at 100 N·m, 0.19 s at
+    300 N·m) fix that balance's two constants (PHYSICS.md §1.6): the dump time constant and the
+    on-coming kissing time; its eq. (26) and published 1–2 stroke hold fix the time it allows
+    the off-going pack to open. They are the TCU's calibration, what the controller believes; the
+    plant has its own (:class:`ClutchParams`: the net clamp law, its measured fill). The valve
+    delays, the pack's capacity and its spring preload are the design's, read from
+    :class:`ClutchParams` and :class:`SupplyParams` (``controllers/shift.py``).
+    """
+
+    kiss_time_s: float = sourced(
+        0.3366, "derived: PHYSICS.md §1.6, t_S = t_delay + td_off + a_dis·ln(T_cap/T_load) "
+        "through the paper's t_delay pair with a_dis 72.8 ms and T_cap 1706.5 N·m", "s",
+        lo=0.0, lo_open=True)
+    a_dis_s: float = sourced(0.0728, "derived: PHYSICS.md §1.6, 0.08 s / ln 3 from the paper's "
+                             "t_delay pair", "s", lo=0.0, lo_open=True)
+    t_zero_s: float = sourced(
+        0.29, "derived: paper eq. (26), t_stroke_d = t_delay + td_off + t_zero with its 1-2 "
+        "stroke hold 0.42 s, delay 0.11 s and td_off 0.02 s (PHYSICS.md §1.6: implied t_zero "
+        "0.25-0.32 s)", "s", lo=0.0)
+
+
 MESH = ("assumed: one external spur/helical mesh at load, 0.98-0.995 (typical range for "
         "ground, oil-lubricated gears, e.g. Niemann/Winter, Maschinenelemente II; ISO/TR 14179)")
 
@@ -622,6 +669,7 @@ class Params:
     drive: DriveParams = field(default_factory=DriveParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     losses: LossParams = field(default_factory=LossParams)
+    tcu: TcuParams = field(default_factory=TcuParams)
     effects: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """Physical effects switched on (``[effects.NAME]`` tables, see :mod:`hmt_mj.plant.effects`);
     empty for the nominal model."""

@@ -8,18 +8,22 @@ The model of one clutch (PHYSICS.md §1.6, §3.3; the paper's Figs 13–15):
    clearance volume at the rate that fills it in ``fill_time_s`` at the nominal line pressure,
    scaled by sqrt(p_line/p_line,nom) (orifice flow). The piston pressure is the return spring's,
    rising to ``kiss_pressure_pa``; the pack carries **no torque** before the kissing point.
-3. **Rise.** From the kissing point the pressure rises towards the line pressure with time
-   constant ``a_eng_s``.
+3. **Rise.** From the kissing point the valve-side pressure rises towards the line pressure
+   with time constant ``a_eng_s``, and the piston's pressure follows it through the short lag
+   ``ring_time_s`` of the seal ring and the plates' compliance taking up the first clamp force
+   (the paper's AMESim model gives the rubber ring a nonlinear stiffness): the clamp force
+   starts with zero slope at the kiss instead of a kink.
 4. **Dump.** With the spool closed the pressure decays exponentially with time constant
-   ``a_dis_s`` (72.8 ms, derived in PHYSICS.md §1.6 from the paper's delays); below the kissing
-   pressure the piston retracts and the pack is open.
+   ``a_dis_s`` (72.8 ms, PHYSICS.md §3.3); below the kissing pressure the piston retracts and
+   the pack is open.
 
-Torque capacity of a clamped pack is N·μ·R_eff·A·P (PHYSICS.md eq. 22, the paper's law, which
-is what its torque-balance delays were derived with). It is zero before the kissing point.
-When a dumping pack's pressure falls below the kissing pressure the piston starts to retract
-and the clamp force fades out: the capacity is then N·μ·R_eff·A·P²/P_kiss, continuous at
-P_kiss and zero at P = 0 (a sudden loss of the last k·P_kiss of capacity would be a torque
-step that no real pack makes).
+Torque capacity of a clamped pack is N·μ·R_eff·A·(P − P_kiss) (PHYSICS.md eq. 22 on the *net*
+clamp pressure, §3.3: the return spring's preload P_kiss holds the piston back, so only the
+pressure above it clamps the plates). It is zero before the kissing point, rises from zero
+there, and falls to zero as a dumping pack's pressure reaches the kissing pressure (the piston
+then retracts and the pack is open): continuous at both ends. The paper's TCU balances torques
+with the gross law N·μ·R_eff·A·P (its eqs (24)–(25)); that is the TCU's model of the pack
+(:class:`hmt_mj.params.TcuParams`, ``controllers/shift.py``), not the plant's.
 
 The line: a charge pump on the input shaft delivers into the supply volume; a relief valve
 holds ``line_pressure_pa``; the filling clutches draw from it. The relief valve is stiff (a time
@@ -53,7 +57,7 @@ class ClutchHydraulics:
     """
 
     __slots__ = (
-        "n", "dt", "cmd", "spool", "_switch_at", "fill", "p", "p_line", "cap",
+        "n", "dt", "cmd", "spool", "_switch_at", "fill", "p", "p_valve", "p_line", "cap", "_ring",
         "_k_torque", "_p_kiss", "_fill_rate", "_p_nom", "_rise", "_dump", "_td_on", "_td_off",
         "_v_fill", "_k_line", "_q_pump_per_rad", "_g_relief", "q_fill", "clamped", "_active",
         "_k_dt", "_q_relief_set", "_relief_den",
@@ -67,6 +71,7 @@ class ClutchHydraulics:
         self._fill_rate = 1.0 / clutch.fill_time_s  # fraction of the fill volume per s
         self._p_nom = supply.line_pressure_pa
         self._rise = 1.0 - math.exp(-dt_s / clutch.a_eng_s)
+        self._ring = 1.0 - math.exp(-dt_s / clutch.ring_time_s) if clutch.ring_time_s > 0 else 1.0
         self._dump = math.exp(-dt_s / clutch.a_dis_s)
         self._td_on = clutch.td_on_s
         self._td_off = clutch.td_off_s
@@ -83,6 +88,8 @@ class ClutchHydraulics:
         self._switch_at = [math.inf] * n
         self.fill = [0.0] * n
         self.p = [0.0] * n
+        self.p_valve = [0.0] * n
+        """Valve-side pressure of each piston, Pa (leads :attr:`p` by the ring lag)."""
         self.cap = [0.0] * n
         self.clamped = [False] * n
         self.q_fill = 0.0
@@ -101,7 +108,8 @@ class ClutchHydraulics:
             self.fill[i] = float(on)
             self.clamped[i] = bool(on)
             self.p[i] = self.p_line if on else 0.0
-            self.cap[i] = self._k_torque * self.p[i] if on else 0.0
+            self.p_valve[i] = self.p[i]
+            self.cap[i] = self._k_torque * (self.p[i] - self._p_kiss) if on else 0.0
         self._active = [i for i in range(self.n) if self.spool[i] or self.p[i] != 0.0
                         or self._switch_at[i] != math.inf]
 
@@ -136,7 +144,8 @@ class ClutchHydraulics:
         p_kiss = self._p_kiss
         q_fill = 0.0
         p, fill, spool, cap, sw = self.p, self.fill, self.spool, self.cap, self._switch_at
-        k_t, rise, dump = self._k_torque, self._rise, self._dump
+        pv = self.p_valve
+        k_t, rise, dump, ring = self._k_torque, self._rise, self._dump, self._ring
         clamped = self.clamped
         emptied = False
         for i in self._active:
@@ -153,30 +162,33 @@ class ClutchHydraulics:
                     df = fill_scale if f + fill_scale < 1.0 else 1.0 - f
                     fill[i] = f + df
                     q_fill += df * self._v_fill / dt
-                    p[i] = p_kiss * fill[i]
+                    p[i] = pv[i] = p_kiss * fill[i]
                     clamped[i] = fill[i] >= 1.0
-                    cap[i] = k_t * p[i] if clamped[i] else 0.0
+                    cap[i] = 0.0  # at most the spring's pressure: nothing clamps yet
                 else:
+                    pvi = pv[i]
+                    pvi = pvi + (p_line - pvi) * rise
+                    pv[i] = pvi
                     pi = p[i]
-                    pi = pi + (p_line - pi) * rise
+                    pi = pi + (pvi - pi) * ring
                     p[i] = pi
                     clamped[i] = True
-                    cap[i] = k_t * pi
+                    cap[i] = k_t * (pi - p_kiss) if pi > p_kiss else 0.0
             else:
                 pi = p[i] * dump
-                p[i] = pi
+                p[i] = pv[i] = pi
                 if pi < p_kiss:
-                    # the return spring pushes the piston back: the clamp force fades out
+                    # the return spring pushes the piston back: the pack is open
                     fi = pi / p_kiss if p_kiss > 0.0 else 0.0
                     fill[i] = fi
-                    cap[i] = k_t * pi * fi if clamped[i] else 0.0
+                    cap[i] = 0.0
                     if fi < 1e-3:
                         clamped[i] = False
                     if pi < 1.0:  # below 1 Pa the piston is home: empty
-                        p[i] = fill[i] = cap[i] = 0.0
+                        p[i] = pv[i] = fill[i] = cap[i] = 0.0
                         emptied = True
                 else:
-                    cap[i] = k_t * pi if clamped[i] else 0.0
+                    cap[i] = k_t * (pi - p_kiss) if clamped[i] else 0.0
         if emptied:
             self._active = [i for i in self._active if spool[i] or p[i] != 0.0
                             or sw[i] != math.inf]

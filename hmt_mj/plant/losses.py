@@ -241,7 +241,7 @@ class MechanicalLosses:
             f[7] = k_pl * abs(f2)
         lo = FLOOR_NM
         fl = self._fl_dof
-        for dof, v in zip(self._dof, f[:5]):
+        for dof, v in zip(self._dof, f[:5], strict=True):
             fl[dof] = v if v > lo else lo
         fl, k = self._fl_ten, self._ten
         for v in f[5:]:

@@ -390,7 +390,7 @@ def simulate(
     d_veh = ids.dof["vehicle"]
     d_in, d_out, d_mot = ids.dof["input"], ids.dof["hmt_out"], ids.dof["motor"]
     j_veh = p.vehicle.inertia_at_output_kgm2
-    j_rotor = p.drive.rotor_inertia_kgm2
+    j_rotor_per_dt = p.drive.rotor_inertia_kgm2 / plant_dt
     act_drive, act_dyno = ids.drive, ids.dyno
     qvel = data.qvel
     # memoryviews: their items are plain floats, read and written without numpy scalars
@@ -480,7 +480,9 @@ def simulate(
             hook(t1, plant)
         tq_out = j_veh * qacc[d_veh] + l_next[i]
         tq_drive = act_force[act_drive]
-        tq_in = tq_drive - j_rotor * qacc[d_in]
+        # the rotor's inertia torque over the period (a sample of the last sub-step's
+        # acceleration would alias the constraint solver's sub-step ripple into the sensor)
+        tq_in = tq_drive - j_rotor_per_dt * (qv[d_in] - w_in)
         if abs(data.time - t1) > half_dt:
             check_warnings(data)
             raise SimulationError(f"MuJoCo reset the simulation at t = {t:.6f} s "

@@ -160,7 +160,8 @@ def test_line_sag_and_circuit_a_plateau(nominal_shift: RunResult) -> None:
     # 4.8 bar 140 ms after the kiss in shared/bench/subshift-12-100nm.csv)
     window = (t >= t_k) & (t < t_k + t_sv - 0.005)
     assert np.all(r["p_cl2_pa"][window] < 5.1 * BAR_TO_PA)
-    plateau = (t > t_k + 0.1) & (t < t_k + t_sv - 0.005)
+    # (the piston pressure follows the valve-side one through the ring lag, ring_time_s later)
+    plateau = (t > t_k + 0.1 + cl.ring_time_s) & (t < t_k + t_sv - 0.005)
     assert np.all(np.abs(r["p_cl2_pa"][plateau] - 5.0 * BAR_TO_PA) < 0.75 * BAR_TO_PA)
     k0 = np.nonzero(r0["cap_cl2_nm"] > 0.0)[0][0]
     assert r0["p_cl2_pa"][k0 + 100] > 15.0 * BAR_TO_PA
@@ -224,11 +225,10 @@ def test_slipping_torque_follows_mu_of_v() -> None:
     r0 = hold(base, **kw)
     r1 = hold(base.replace({"effects": {"slip_friction": sf}}), **kw)
     law = SlipFrictionParams(**sf)
-    kt = base.clutch.torque_per_pa
     inv = 1.0 / clutch_ratio(base, "CL1")[2]  # pack slip per tendon slip (i_1)
     for r, on_ in ((r0, False), (r1, True)):
         s = r["slip_cl1_rad_s"]
-        c0 = kt * r["p_cl1_pa"]
+        c0 = base.clutch.capacity_nm(r["p_cl1_pa"])
         slipping = np.nonzero((np.abs(s) > 0.5) & (c0 > 100.0))[0]
         slipping = slipping[slipping > 0]
         ratio = np.abs(r["tq_cl1_nm"][slipping]) / c0[slipping]

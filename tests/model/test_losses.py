@@ -110,15 +110,19 @@ def test_losses_never_negative_through_a_subshift():
 
 
 def test_input_torque_sensor_sits_between_rotor_and_hmt():
+    # MEASUREMENT_FORMAT.md: the input torque sensor sits on the input shaft between the
+    # traction motor's rotor and the HMT, so it reads the air-gap torque less the rotor's
+    # inertia torque J_rotor·dω/dt. Integrated over time, their difference is J_rotor·Δω.
     r = run_subshift(P, load_nm=100.0)
     t = np.asarray(r.time_s)
-    alpha = np.diff(np.asarray(r["w_in_rad_s"])) / np.diff(t)  # over each plant period
-    gap = (np.asarray(r["tq_drive_nm"]) - np.asarray(r["tq_in_nm"]))[1:]
-    # the sensor reads the air-gap torque less the rotor's inertia torque: their difference
-    # is the rotor inertia times the input's acceleration (which the shift makes visible)
-    assert float(np.max(np.abs(alpha))) > 1.0  # rad/s²: something to measure
-    j_fit = float(np.dot(alpha, gap) / np.dot(alpha, alpha))
-    # (the sensor uses the last sub-step's acceleration, the fit the mean over the period)
-    assert j_fit == pytest.approx(P.drive.rotor_inertia_kgm2, rel=0.15)
+    w = np.asarray(r["w_in_rad_s"])
+    gap = np.asarray(r["tq_drive_nm"]) - np.asarray(r["tq_in_nm"])
+    dt = float(t[1] - t[0])
+    # the integral of the sampled gap (each sample holds over its period) against Δω
+    g_int = np.concatenate([[0.0], np.cumsum(gap[1:]) * dt])
+    dw = w - w[0]
+    assert float(np.ptp(dw)) > 0.1  # rad/s: the shift moves the input speed
+    j_fit = float(np.dot(dw, g_int) / np.dot(dw, dw))
+    # (a sample is the last sub-step's acceleration, the integral the mean over the period)
+    assert j_fit == pytest.approx(P.drive.rotor_inertia_kgm2, rel=0.05)
     assert float(np.max(np.abs(gap))) > 0.1  # N·m
-

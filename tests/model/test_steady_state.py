@@ -12,8 +12,8 @@ import pytest
 
 from hmt_mj.experiments.steady import steady_point
 from hmt_mj.params import Params
-from hmt_mj.plant.losses import lossless
 from hmt_mj.physics.kinematics import leakage_motor_slip, operating_span, shaft_speeds, speed_ratio
+from hmt_mj.plant.losses import lossless
 
 P = Params()
 

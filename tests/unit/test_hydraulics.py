@@ -34,11 +34,14 @@ def test_oncoming_no_torque_before_kiss_then_rise():
     assert np.all(p[t < 0.1 + P.clutch.td_on_s - 1e-9] == 0.0)  # valve dead time 0.07 s
     assert np.all(cap[t < t_kiss - 2 * DT] == 0.0)  # no torque before the kissing point
     assert cap[np.searchsorted(t, t_kiss + 2 * DT)] > 0.0
-    # from the kiss, the pressure rises towards the line pressure with a_eng (50 ms)
-    i = np.searchsorted(t, t_kiss + P.clutch.a_eng_s)
+    # from the kiss, the valve-side pressure rises towards the line pressure with a_eng (50 ms)
+    # and the piston's follows it through the ring lag: two first-order lags in series
+    t1, t2 = P.clutch.a_eng_s, P.clutch.ring_time_s
+    i = np.searchsorted(t, t_kiss + t1)
     p_line = a[i, 5]
     frac = (p[i] - P.clutch.kiss_pressure_pa) / (p_line - P.clutch.kiss_pressure_pa)
-    assert frac == pytest.approx(1 - math.exp(-1), abs=0.05)
+    want = 1.0 - (t1 * math.exp(-1.0) - t2 * math.exp(-t1 / t2)) / (t1 - t2)
+    assert frac == pytest.approx(want, abs=0.02)
 
 
 def test_offgoing_dump_is_exponential_72p8ms():
@@ -61,4 +64,6 @@ def test_line_pressure_is_20_bar():
 def test_capacity_law():
     # PHYSICS.md eq. 22 with the proposed pack: N·mu·R_eff·A·P = 1.7 kN·m at 20 bar
     a = run(lambda t: [1, 0], [1, 0], t_end=0.05)
-    assert a[-1, 2] == pytest.approx(P.clutch.torque_per_pa * a[-1, 1])
+    # on the net clamp pressure (PHYSICS.md §3.3): P − P_kiss
+    assert a[-1, 2] == pytest.approx(P.clutch.torque_per_pa * (a[-1, 1]
+                                                               - P.clutch.kiss_pressure_pa))
