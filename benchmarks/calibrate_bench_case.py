@@ -1,0 +1,41 @@
+"""Declared calibration of one labelled bench case (exploration script for issue 11).
+
+    python benchmarks/calibrate_bench_case.py CASE KEY,KEY,... MAX_NFEV SEARCH_EVALS
+
+Replays the three sub-shift runs of ../shared/bench-cases/CASE/ with the nominal parameters,
+calibrates the given parameters on them together and prints the fitted values against the
+truth INDEX.md gives for case `none` (nominal x (1 + deviation)), the findings and the per-channel
+RMS before and after (bar, r/min, N·m). Loss drags get bounds 0.25-8x nominal.
+"""
+import sys, json, time
+import numpy as np
+from hmt_mj.io.measurement.readers import load_run
+from hmt_mj.params import Params
+from hmt_mj.diagnosis.calibrate import calibrate, free_parameter
+from hmt_mj.diagnosis.replay import replay, compare
+from hmt_mj.diagnosis.diagnose import fit_channels
+case = sys.argv[1]
+names = ["subshift-12-nodelay", "subshift-12-100nm", "subshift-12-300nm"]
+runs = [load_run(f"/work/shared/bench-cases/{case}/{n}.json") for n in names]
+p0 = Params()
+keys = sys.argv[2].split(",")
+before = [compare(r, replay(r, p0)) for r in runs]
+def show(errs):
+    return {e.channel: round(e.rms * (1e-5 if e.unit=='Pa' else (60/2/np.pi if e.unit=='rad/s' else 1)), 3) for e in errs}
+for r, b in zip(runs, before): print("before", r.name, show(b), flush=True)
+chans = fit_channels(runs, before)
+print("channels", chans, flush=True)
+fps = [free_parameter(p0, k, rel=(0.25, 8.0)) if "drag" in k else free_parameter(p0, k) for k in keys]
+t = time.time()
+cal = calibrate(runs, fps, p0, channels=chans, max_nfev=int(sys.argv[3]), search_evals=int(sys.argv[4]))
+print("wall", time.time()-t, cal.status, cal.message, flush=True)
+truth = {"clutch.mu": 0.10*(1-0.0375), "clutch.a_dis_s": 0.0728*(1-0.0306), "hsu.leakage_m3_s_pa": 3e-12*(1+0.046)}
+for row in cal.table():
+    k = row["parameter"]; tv = truth.get(k) if case == "none" else None
+    extra = ""
+    if tv is not None:
+        extra = f" truth {tv:.5g} err {100*(row['value']/tv-1):+.2f}% inside {row['ci95_lo'] <= tv <= row['ci95_hi']}"
+    print(f"{k:32s} {row['value']:.5g} [{row['ci95_lo']:.5g}, {row['ci95_hi']:.5g}] bounds [{row['lo']:.4g},{row['hi']:.4g}]{extra}")
+print("findings", cal.findings)
+for r in runs:
+    print("after", r.name, show(compare(r, replay(r, cal.params))))
