@@ -7,16 +7,21 @@ calibrates the given parameters on them together and prints the fitted values ag
 truth INDEX.md gives for case `none` (nominal x (1 + deviation)), the findings and the per-channel
 RMS before and after (bar, r/min, N·m). Loss drags get bounds 0.25-8x nominal.
 """
-import sys, json, time
+import sys
+import time
+
 import numpy as np
+
+from hmt_mj.diagnosis.calibrate import calibrate, free_parameter
+from hmt_mj.diagnosis.diagnose import fit_channels
+from hmt_mj.diagnosis.replay import compare, replay
 from hmt_mj.io.measurement.readers import load_run
 from hmt_mj.params import Params
-from hmt_mj.diagnosis.calibrate import calibrate, free_parameter
-from hmt_mj.diagnosis.replay import replay, compare
-from hmt_mj.diagnosis.diagnose import fit_channels
+from hmt_mj.resources import shared_dir
+
 case = sys.argv[1]
 names = ["subshift-12-nodelay", "subshift-12-100nm", "subshift-12-300nm"]
-runs = [load_run(f"/work/shared/bench-cases/{case}/{n}.json") for n in names]
+runs = [load_run(shared_dir() / "bench-cases" / case / f"{n}.json") for n in names]
 p0 = Params()
 keys = sys.argv[2].split(",")
 before = [compare(r, replay(r, p0)) for r in runs]
