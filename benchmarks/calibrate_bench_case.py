@@ -19,28 +19,46 @@ from hmt_mj.io.measurement.readers import load_run
 from hmt_mj.params import Params
 from hmt_mj.resources import shared_dir
 
-case = sys.argv[1]
-names = ["subshift-12-nodelay", "subshift-12-100nm", "subshift-12-300nm"]
-runs = [load_run(shared_dir() / "bench-cases" / case / f"{n}.json") for n in names]
-p0 = Params()
-keys = sys.argv[2].split(",")
-before = [compare(r, replay(r, p0)) for r in runs]
+UNIT = {"Pa": 1e-5, "rad/s": 60.0 / (2.0 * np.pi)}
+TRUTH = {"clutch.mu": 0.10 * (1 - 0.0375), "clutch.a_dis_s": 0.0728 * (1 - 0.0306),
+         "hsu.leakage_m3_s_pa": 3e-12 * (1 + 0.046)}
+"""bench-cases/INDEX.md: case none, nominal x (1 + deviation)."""
+
+
 def show(errs):
-    return {e.channel: round(e.rms * (1e-5 if e.unit=='Pa' else (60/2/np.pi if e.unit=='rad/s' else 1)), 3) for e in errs}
-for r, b in zip(runs, before): print("before", r.name, show(b), flush=True)
-chans = fit_channels(runs, before)
-print("channels", chans, flush=True)
-fps = [free_parameter(p0, k, rel=(0.25, 8.0)) if "drag" in k else free_parameter(p0, k) for k in keys]
-t = time.time()
-cal = calibrate(runs, fps, p0, channels=chans, max_nfev=int(sys.argv[3]), search_evals=int(sys.argv[4]))
-print("wall", time.time()-t, cal.status, cal.message, flush=True)
-truth = {"clutch.mu": 0.10*(1-0.0375), "clutch.a_dis_s": 0.0728*(1-0.0306), "hsu.leakage_m3_s_pa": 3e-12*(1+0.046)}
-for row in cal.table():
-    k = row["parameter"]; tv = truth.get(k) if case == "none" else None
-    extra = ""
-    if tv is not None:
-        extra = f" truth {tv:.5g} err {100*(row['value']/tv-1):+.2f}% inside {row['ci95_lo'] <= tv <= row['ci95_hi']}"
-    print(f"{k:32s} {row['value']:.5g} [{row['ci95_lo']:.5g}, {row['ci95_hi']:.5g}] bounds [{row['lo']:.4g},{row['hi']:.4g}]{extra}")
-print("findings", cal.findings)
-for r in runs:
-    print("after", r.name, show(compare(r, replay(r, cal.params))))
+    """RMS per channel in bar, r/min and N·m."""
+    return {e.channel: round(e.rms * UNIT.get(e.unit, 1.0), 3) for e in errs}
+
+
+def main() -> None:
+    case, keys = sys.argv[1], sys.argv[2].split(",")
+    max_nfev, search = int(sys.argv[3]), int(sys.argv[4])
+    names = ["subshift-12-nodelay", "subshift-12-100nm", "subshift-12-300nm"]
+    runs = [load_run(shared_dir() / "bench-cases" / case / f"{n}.json") for n in names]
+    p0 = Params()
+    before = [compare(r, replay(r, p0)) for r in runs]
+    for r, b in zip(runs, before, strict=True):
+        print("before", r.name, show(b), flush=True)
+    chans = fit_channels(runs, before)
+    print("channels", chans, flush=True)
+    fps = [free_parameter(p0, k, rel=(0.25, 8.0)) if "drag" in k else free_parameter(p0, k)
+           for k in keys]
+    t = time.time()
+    cal = calibrate(runs, fps, p0, channels=chans, max_nfev=max_nfev, search_evals=search)
+    print("wall", time.time() - t, cal.status, cal.message, flush=True)
+    for row in cal.table():
+        k = row["parameter"]
+        tv = TRUTH.get(k) if case == "none" else None
+        extra = ""
+        if tv is not None:
+            inside = row["ci95_lo"] <= tv <= row["ci95_hi"]
+            extra = f" truth {tv:.5g} err {100 * (row['value'] / tv - 1):+.2f}% inside {inside}"
+        print(f"{k:32s} {row['value']:.5g} [{row['ci95_lo']:.5g}, {row['ci95_hi']:.5g}] "
+              f"bounds [{row['lo']:.4g},{row['hi']:.4g}]{extra}")
+    print("findings", cal.findings())
+    for r in runs:
+        print("after", r.name, show(compare(r, replay(r, cal.params))))
+
+
+if __name__ == "__main__":
+    main()
