@@ -75,7 +75,7 @@ class ShiftTiming:
         return cls(td_on_s=c.td_on_s, td_off_s=c.td_off_s, t_kiss_s=p.tcu.kiss_time_s,
                    a_dis_s=p.tcu.a_dis_s, capacity_nm=c.torque_per_pa * p.supply.line_pressure_pa,
                    t_zero_s=p.tcu.t_zero_s,
-                   load_factor=1.0 / (p.losses.mesh_eta_range * p.losses.mesh_eta_direction))
+                   load_factor=p.losses.clutch_load_factor)
 
     def t_delay_s(self, load_nm: float) -> float:
         """Off-going delay from the torque balance at output torque ``load_nm``, s.

@@ -654,6 +654,11 @@ class LossParams(ParamsBase):
         0.85, "assumed: hydro-mechanical efficiency of a gear-type charge pump, 0.8-0.9",
         "1", lo=0.5, hi=1.0)
 
+    @property
+    def clutch_load_factor(self) -> float:
+        """Range-clutch torque per output torque, ``1/(η_range·η_FOR)``: the gears between."""
+        return 1.0 / (self.mesh_eta_range * self.mesh_eta_direction)
+
 
 @dataclass(frozen=True, kw_only=True)
 class Params:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from hmt_mj.errors import check_nonneg, check_positive
+from hmt_mj.params import Params
 
 
 def torque_balance_delay(t_kiss_s: float, td_off_s: float, a_dis_s: float, capacity_nm: float,
@@ -87,3 +88,47 @@ def oncoming_kiss_time(td_on_s: float, fill_time_s: float) -> float:
     """
     check_nonneg("oncoming_kiss_time", td_on_s=td_on_s, fill_time_s=fill_time_s)
     return td_on_s + fill_time_s
+
+
+def net_torque_balance_delay(t_kiss_s: float, td_off_s: float, a_dis_s: float,
+                             p_line_pa: float, p_kiss_pa: float, torque_per_pa: float,
+                             load_nm: float) -> float:
+    r"""The smallest off-going delay of a pack whose capacity is on the net clamp pressure, s.
+
+    The plant's law (PHYSICS.md eq. (22) on ``P − P_kiss``, §3.3): the dumping pack's pressure
+    ``P_l·exp(−τ/a_dis)`` carries ``k·(P − P_kiss)``, which falls to the load ``T`` at
+    ``τ = a_dis·ln(P_l/(P_kiss + T/k))`` after the valve switched. With the on-coming pack
+    carrying from its kissing time ``t_S`` on, as in :func:`torque_balance_delay`:
+
+    .. math:: t_{delay} = \max\left(0,\; t_S - t_{d,off}
+              - a_{dis}\ln\frac{P_l}{P_{kiss} + T_{load}/k}\right)
+
+    With ``P_kiss = 0`` this is :func:`torque_balance_delay` (``T_cap = k·P_l``).
+
+    Examples
+    --------
+    >>> d0 = torque_balance_delay(0.27, 0.02, 0.0728, 85.3 * 20.0, 100.0)
+    >>> abs(net_torque_balance_delay(0.27, 0.02, 0.0728, 20.0, 0.0, 85.3, 100.0) - d0) < 1e-12
+    True
+    """
+    where = "net_torque_balance_delay"
+    check_nonneg(where, t_kiss_s=t_kiss_s, td_off_s=td_off_s, p_kiss_pa=p_kiss_pa)
+    check_positive(where, a_dis_s=a_dis_s, p_line_pa=p_line_pa, torque_per_pa=torque_per_pa,
+                   load_nm=load_nm)
+    return max(0.0, t_kiss_s - td_off_s
+               - a_dis_s * math.log(p_line_pa / (p_kiss_pa + load_nm / torque_per_pa)))
+
+
+def plant_balance_delay(p: Params, load_nm: float) -> float:
+    """:func:`net_torque_balance_delay` with rig ``p``'s own clutch, s: what the plant needs.
+
+    The kissing time is the plant's, ``td_on + fill_time_s``; the balance is on the clutch
+    torque, the output torque ``load_nm`` over the gears' mesh efficiencies
+    (:attr:`hmt_mj.params.LossParams.clutch_load_factor`). The paper's TCU uses its own
+    constants instead (:class:`hmt_mj.params.TcuParams`).
+    """
+    c = p.clutch
+    return net_torque_balance_delay(
+        oncoming_kiss_time(c.td_on_s, c.fill_time_s), c.td_off_s, c.a_dis_s,
+        p.supply.line_pressure_pa, c.kiss_pressure_pa, c.torque_per_pa,
+        p.losses.clutch_load_factor * load_nm)

@@ -19,6 +19,7 @@ import numpy as np
 from hmt_mj.controllers.shift import ShiftTiming
 from hmt_mj.experiments.scenarios import SCENARIOS, run_subshift, shift_summary
 from hmt_mj.params import Params, with_paths
+from hmt_mj.physics.timing import plant_balance_delay
 from hmt_mj.sim.result import RunResult
 from hmt_mj.sweep.spec import SUBSHIFT, WALL_CLOCK, RunTask
 
@@ -55,6 +56,7 @@ def _target_metrics(task: RunTask) -> dict[str, Any]:
         r = _subshift(p, p_tcu, kw["load_nm"], kw["delay"])
         out = shift_summary(r)
         out["balance_delay_s"] = ShiftTiming.from_params(p_tcu).t_delay_s(kw["load_nm"])
+        out["plant_balance_delay_s"] = plant_balance_delay(p, kw["load_nm"])
         return out
     outcome = SCENARIOS[task.target].run(p)
     out = {}

@@ -68,9 +68,11 @@ The ``subshift`` target
 (``"1→2 min_torque_ratio"``, ``"shift t_delay_computed_s"``, …; ``->`` is accepted for ``→``)
 and ``balance_delay_s``, the torque-balance delay (PHYSICS.md §1.6,
 :meth:`hmt_mj.controllers.shift.ShiftTiming.t_delay_s`) of the TCU's parameter set at
-``scenario.load_nm``. A named scenario's metrics are the keys of its ``Outcome.metrics``
-(``label/key``, or ``key`` alone when the scenario has one run). Wall-clock metrics are refused:
-they would make rows differ between identical runs.
+``scenario.load_nm``, and ``plant_balance_delay_s``, the delay the rig itself needs by the
+same balance on its own clutch (net clamp law, its kissing time;
+:func:`hmt_mj.physics.timing.plant_balance_delay`). A named scenario's metrics are the keys
+of its ``Outcome.metrics`` (``label/key``, or ``key`` alone when the scenario has one run).
+Wall-clock metrics are refused: they would make rows differ between identical runs.
 """
 
 from __future__ import annotations
@@ -114,9 +116,10 @@ _SUBSHIFT_SUMMARY_KEYS = (
 )
 SUBSHIFT_METRICS: tuple[str, ...] = (
     "n_shifts", *(f"1→2 {k}" for k in _SUBSHIFT_SUMMARY_KEYS), "shift t_stroke_hold_s",
-    "shift t_delay_computed_s", "balance_delay_s",
+    "shift t_delay_computed_s", "balance_delay_s", "plant_balance_delay_s",
 )
-"""The metrics the ``subshift`` target produces (``shift_summary`` keys + ``balance_delay_s``)."""
+"""The metrics the ``subshift`` target produces (``shift_summary`` keys and the two balance
+delays)."""
 
 WALL_CLOCK = ("wall_time_s", "real_time_factor")
 """Metric names that are wall-clock measurements (refused as sweep metrics)."""

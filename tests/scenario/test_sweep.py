@@ -22,6 +22,7 @@ import os
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hmt_mj import sweep
@@ -30,7 +31,7 @@ from hmt_mj.controllers.shift import ShiftTiming
 from hmt_mj.errors import InputError
 from hmt_mj.experiments.scenarios import run_subshift, shift_summary
 from hmt_mj.params import Params
-from hmt_mj.physics.timing import torque_balance_delay
+from hmt_mj.physics.timing import plant_balance_delay
 from hmt_mj.sweep import runner
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -315,17 +316,29 @@ def test_example_delay_vs_load_matches_torque_balance(tmp_path):
     (res,) = sweep.analyse(spec, sweep.read_table(rep.path), out_dir=tmp_path)
     rows = res["rows"]
     assert [r["scenario.load_nm"] for r in rows] == [50.0 * k for k in range(1, 11)]
-    tm = ShiftTiming.from_params(Params())
+    p = Params()
+    table = sweep.read_table(rep.path)
     for r in rows:
         load = r["scenario.load_nm"]
-        assert r["monotone"], r  # every longer delay passes too
-        assert r["compare"] == pytest.approx(tm.t_delay_s(load), abs=1e-12)
+        # the balance on the rig's own clutch (PHYSICS.md §1.6 with the net clamp law, §3.3)
+        assert r["compare"] == pytest.approx(plant_balance_delay(p, load), abs=1e-12)
         assert abs(r["difference"]) <= 0.02, r  # the bound
         assert r["within_tolerance"]
         # the formula for the same criterion (T_out >= 0.8·T_load) is closer still
-        f08 = torque_balance_delay(tm.t_kiss_s, tm.td_off_s, tm.a_dis_s, tm.capacity_nm,
-                                   0.8 * load)
+        f08 = plant_balance_delay(p, 0.8 * load)
         assert abs(r["found"] - f08) <= 0.01, (r, f08)
+        if load >= 100.0:
+            assert r["monotone"], r  # every longer delay passes too
+        else:
+            # at 50 N·m the HSU pressure swap after the handover (PHYSICS.md §5 item 5) dips
+            # the torque below 0.8 of the load whatever the delay: the no-load losses (drag,
+            # charge pump) make the swap a larger share of a small load. Long delays all end
+            # at the same floor, so the dip is not the off-going clutch's.
+            col = {k: table.column(k).to_numpy() for k in
+                   ("scenario.load_nm", "scenario.delay", "1→2 min_torque_ratio")}
+            floor = col["1→2 min_torque_ratio"][(col["scenario.load_nm"] == load)
+                                                & (col["scenario.delay"] >= 0.1)]
+            assert floor.size == 21 and np.ptp(floor) < 0.01 and floor.max() < 0.8
     assert Path(res["plot"]).is_file() and Path(res["plot"]).stat().st_size > 10_000
 
 
@@ -342,8 +355,16 @@ def test_example_monte_carlo_delay_lowers_interruption_share(tmp_path):
     assert share["none"]["n"] == share["balance"]["n"] == 60
     assert share["none"]["share"] == 1.0
     assert share["balance"]["share"] < share["none"]["share"]
-    assert 0.05 < share["balance"]["share"] < 0.35  # 10/60 when written
     assert share["balance"]["ci95_high"] < share["none"]["ci95_low"]
+    # the TCU's balance (the paper's constants, [tcu]) asks for a longer delay than the worst
+    # corner of the ±10 % box needs on the rig's own clutch (slow fill, weak friction, fast
+    # dump: PHYSICS.md §1.6 with the net clamp law): no rig can interrupt
+    p = Params()
+    c = p.clutch
+    worst = p.replace({"clutch": {"mu": 0.9 * c.mu, "fill_time_s": 1.1 * c.fill_time_s,
+                                  "a_dis_s": 0.9 * c.a_dis_s}})
+    assert plant_balance_delay(worst, 300.0) < ShiftTiming.from_params(p).t_delay_s(300.0)
+    assert share["balance"]["share"] == 0.0
 
 
 def test_a_second_sweep_on_the_same_table_is_refused(tmp_path):
