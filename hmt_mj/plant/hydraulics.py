@@ -58,7 +58,8 @@ class ClutchHydraulics:
 
     __slots__ = (
         "n", "dt", "cmd", "spool", "_switch_at", "fill", "p", "p_valve", "p_line", "cap", "_ring",
-        "_k_torque", "_p_kiss", "_fill_rate", "_p_nom", "_rise", "_dump", "_td_on", "_td_off",
+        "_k_torque", "_p_kiss", "_tau_eng", "_tau_ring", "_fill_rate", "_p_nom", "_rise",
+        "_dump", "_td_on", "_td_off",
         "_v_fill", "_k_line", "_q_pump_per_rad", "_g_relief", "q_fill", "clamped", "_active",
         "_k_dt", "_q_relief_set", "_relief_den",
     )
@@ -71,6 +72,7 @@ class ClutchHydraulics:
         self._fill_rate = 1.0 / clutch.fill_time_s  # fraction of the fill volume per s
         self._p_nom = supply.line_pressure_pa
         self._rise = 1.0 - math.exp(-dt_s / clutch.a_eng_s)
+        self._tau_eng, self._tau_ring = clutch.a_eng_s, clutch.ring_time_s
         self._ring = 1.0 - math.exp(-dt_s / clutch.ring_time_s) if clutch.ring_time_s > 0 else 1.0
         self._dump = math.exp(-dt_s / clutch.a_dis_s)
         self._td_on = clutch.td_on_s
@@ -129,6 +131,19 @@ class ClutchHydraulics:
                     if i not in self._active:
                         self._active = sorted([*self._active, i])
 
+    def _rise_after(self, t: float) -> tuple[float, float]:
+        """Unit-step responses of the valve side and the piston ``t`` s after the kiss.
+
+        The valve side is one lag (``a_eng``), the piston two in series (``a_eng``, ring).
+        """
+        t1, t2 = self._tau_eng, self._tau_ring
+        e1 = math.exp(-t / t1)
+        if t2 <= 0.0:
+            return 1.0 - e1, 1.0 - e1
+        if abs(t1 - t2) < 1e-12:
+            return 1.0 - e1, 1.0 - (1.0 + t / t1) * e1
+        return 1.0 - e1, 1.0 - (t1 * e1 - t2 * math.exp(-t / t2)) / (t1 - t2)
+
     def step(self, t_s: float, w_pump_shaft_rad_s: float) -> None:
         """Advance the valves, pistons and line by one period ending at ``t_s``.
 
@@ -149,7 +164,11 @@ class ClutchHydraulics:
         clamped = self.clamped
         emptied = False
         for i in self._active:
+            part = 1.0  # the share of this period the spool spends in its present position
             if t_s >= sw[i]:
+                # the spool moved within this period: only the rest of it fills or dumps (the
+                # valve's dead time is not rounded to the period)
+                part = min(1.0, (t_s - sw[i]) / dt)
                 spool[i] = self.cmd[i]
                 sw[i] = math.inf
             elif not spool[i] and p[i] == 0.0:
@@ -158,13 +177,27 @@ class ClutchHydraulics:
                 f = fill[i]
                 if f < 1.0:
                     # filling the clearance: spring pressure, no torque
-                    fill_scale = self._fill_rate * math.sqrt(max(p_line, 0.0) / self._p_nom) * dt
-                    df = fill_scale if f + fill_scale < 1.0 else 1.0 - f
-                    fill[i] = f + df
-                    q_fill += df * self._v_fill / dt
-                    p[i] = pv[i] = p_kiss * fill[i]
-                    clamped[i] = fill[i] >= 1.0
-                    cap[i] = 0.0  # at most the spring's pressure: nothing clamps yet
+                    fill_scale = (self._fill_rate * math.sqrt(max(p_line, 0.0) / self._p_nom) * dt
+                                  * part)
+                    if f + fill_scale < 1.0:
+                        fill[i] = f + fill_scale
+                        q_fill += fill_scale * self._v_fill / dt
+                        p[i] = pv[i] = p_kiss * fill[i]
+                        clamped[i] = False
+                        cap[i] = 0.0  # at most the spring's pressure: nothing clamps yet
+                    else:
+                        # the kiss within this period: the rest of it is spent rising, so the
+                        # kissing time is not rounded to the period (the fill time stays a
+                        # smooth parameter of the response)
+                        df = 1.0 - f
+                        fill[i] = 1.0
+                        q_fill += df * self._v_fill / dt
+                        clamped[i] = True
+                        y_v, y_p = self._rise_after(dt * part * (1.0 - df / fill_scale))
+                        pv[i] = p_kiss + (p_line - p_kiss) * y_v
+                        pi = p_kiss + (p_line - p_kiss) * y_p
+                        p[i] = pi
+                        cap[i] = k_t * (pi - p_kiss) if pi > p_kiss else 0.0
                 else:
                     pvi = pv[i]
                     pvi = pvi + (p_line - pvi) * rise
@@ -175,7 +208,7 @@ class ClutchHydraulics:
                     clamped[i] = True
                     cap[i] = k_t * (pi - p_kiss) if pi > p_kiss else 0.0
             else:
-                pi = p[i] * dump
+                pi = p[i] * (dump if part == 1.0 else dump**part)
                 p[i] = pv[i] = pi
                 if pi < p_kiss:
                     # the return spring pushes the piston back: the pack is open

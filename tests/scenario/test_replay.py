@@ -141,7 +141,7 @@ def test_calibration_recovers_perturbed_declared_parameters():
     from hmt_mj.diagnosis.calibrate import Objective
     from hmt_mj.experiments.scenarios import run_subshift
 
-    mu, fill = 0.108, 0.2666 * 0.94
+    mu, fill = 0.108, Params().clutch.fill_time_s * 0.94
     truth = Params().replace({"clutch": {"mu": mu, "fill_time_s": fill}})
     run = synthetic.to_measured(run_subshift(truth, "cal"), "cal", seed=3, t_start_s=0.3,
                                 t_end_s=1.4)

@@ -162,7 +162,7 @@ def test_relative_distribution_is_plus_minus_spread(tmp_path):
 
 def test_subshift_metric_names_match_shift_summary():
     keys = set(shift_summary(run_subshift(Params(), load_nm=100.0))) - {"wall_time_s"}
-    assert keys | {"balance_delay_s"} == set(sweep.SUBSHIFT_METRICS)
+    assert keys | {"balance_delay_s", "plant_balance_delay_s"} == set(sweep.SUBSHIFT_METRICS)
 
 
 # ---------------------------------------------------------------------------------------------
