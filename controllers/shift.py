@@ -314,7 +314,7 @@ class LaunchTcu:
         self.leakage_correction = leakage_correction
         # the on-coming pressure at which its piston is about to kiss: the fill's spring
         # pressure rises to the preload, then the clamp pressure builds (plant.hydraulics)
-        self._p_touch = 0.9 * params.clutch.kiss_pressure_pa
+        self._p_touch = params.tcu.kiss_detect_ratio * params.clutch.kiss_pressure_pa
         self.speed_kp, self.speed_ki = speed_kp, speed_ki
         self._alpha = min(1.0, self.period_s / load_filter_s)
         self.margin = upshift_margin_kmh

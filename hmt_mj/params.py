@@ -597,6 +597,11 @@ class TcuParams(ParamsBase):
         0.29, "derived: paper eq. (26), t_stroke_d = t_delay + td_off + t_zero with its 1-2 "
         "stroke hold 0.42 s, delay 0.11 s and td_off 0.02 s (PHYSICS.md §1.6: implied t_zero "
         "0.25-0.32 s)", "s", lo=0.0)
+    kiss_detect_ratio: float = sourced(
+        0.9, "assumed: the launch TCU's leakage correction stops following the pressure when "
+        "the on-coming pressure reaches this share of the spring preload (the fill's pressure "
+        "rises to the preload at the kiss; 0.9 is about one TCU period before it)", "1",
+        lo=0.0, lo_open=True, hi=1.0)
 
 
 MESH = ("assumed: one external spur/helical mesh at load, 0.98-0.995 (typical range for "

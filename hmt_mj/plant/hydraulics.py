@@ -161,6 +161,7 @@ class ClutchHydraulics:
         p, fill, spool, cap, sw = self.p, self.fill, self.spool, self.cap, self._switch_at
         pv = self.p_valve
         k_t, rise, dump, ring = self._k_torque, self._rise, self._dump, self._ring
+        # capacities below are ClutchParams.capacity_nm's law, k·(P − P_kiss), on plain floats
         clamped = self.clamped
         emptied = False
         for i in self._active:

@@ -49,6 +49,7 @@ kinetic and hydraulic energy.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -151,17 +152,19 @@ class MechanicalLosses:
         self._fl_ten = memoryview(m.tendon_frictionloss)
         self._dp = p.hsu.disp_pump_max_m3_rad
         self._dm = p.hsu.disp_motor_m3_rad
-        def pair(eta: float) -> tuple[float, float]:
-            return _factor(eta, True), _factor(eta, False)
+        def pair(*etas: float) -> tuple[float, float]:
+            """Loss factors (side driven, side driving) of elements in series: Π(1 + k) − 1."""
+            return (math.prod(1.0 + _factor(e, True) for e in etas) - 1.0,
+                    math.prod(1.0 + _factor(e, False) for e in etas) - 1.0)
 
         d_rev = lp.mesh_eta_direction ** 2  # REV: two meshes through the idler
-        self._eta = (*pair(lp.hsu_pump_eta_hm), *pair(lp.hsu_motor_eta_hm),
-                     *pair(lp.mesh_eta_ep), *pair(lp.mesh_eta_mr), 1.0 - lp.mesh_eta_planetary,
+        # the HSU unit and its gear in series (pump: e→p gear; motor: m→R gear)
+        self._eta = (*pair(lp.hsu_pump_eta_hm, lp.mesh_eta_ep),
+                     *pair(lp.hsu_motor_eta_hm, lp.mesh_eta_mr), 1.0 - lp.mesh_eta_planetary,
                      *pair(lp.mesh_eta_range), *pair(lp.mesh_eta_direction), *pair(d_rev))
         self._cp = p.supply.pump_disp_m3_rad / lp.charge_pump_eta_hm
-        # speeds: input, pump, motor, subshift_out, hmt_out, sun1, ring, sun2, carrier
-        self._w = [hm.ids.dof[j] for j in ("pump", "motor", "subshift_out", "hmt_out", "sun1",
-                                           "ring", "sun2", "carrier")]
+        # the speeds that decide each element's direction of power flow
+        self._w = [hm.ids.dof[j] for j in ("pump", "motor", "subshift_out", "hmt_out")]
         self._eq = (hm.ids.equality["willis_ring"], hm.ids.equality["willis_sun2"])
         g = p.gears
         self._zs = g.z_s1 / (g.z_s1 + g.z_r)
@@ -199,32 +202,22 @@ class MechanicalLosses:
         """
         # loss per unit torque: k_drv = 1/η − 1 where the element's own side is driven,
         # k_dr = 1 − η where it drives (plain floats, precomputed: this runs every period)
-        (kp_drv, kp_dr, km_drv, km_dr, kep_drv, kep_dr, kmr_drv, kmr_dr, k_pl, kr_drv, kr_dr,
-         kd_drv, kd_dr, kv_drv, kv_dr) = self._eta
+        (kp_drv, kp_dr, km_drv, km_dr, k_pl, kr_drv, kr_dr, kd_drv, kd_dr, kv_drv,
+         kv_dr) = self._eta
         w = self._w
         # pump: torque of the oil on the shaft -s·D_p·ΔP; it pumps when that torque opposes
         # the shaft's motion (the shaft gives power to the oil): the shaft side is driven
         th = -stroke * self._dp * p_hsu_pa
-        t = abs(th)
-        if th * qv[w[0]] < 0.0:
-            f_pump = t * kp_drv + t * (1.0 + kp_drv) * kep_drv
-        else:
-            f_pump = t * kp_dr + t * (1.0 + kp_dr) * kep_dr
+        f_pump = abs(th) * (kp_drv if th * qv[w[0]] < 0.0 else kp_dr)
         # motor: torque of the oil D_m·ΔP; it motors when that torque drives the shaft
         th = self._dm * p_hsu_pa
-        t = abs(th)
-        if th * qv[w[1]] > 0.0:
-            f_motor = t * km_dr + t * (1.0 + km_dr) * kmr_dr
-        else:
-            f_motor = t * km_drv + t * (1.0 + km_drv) * kmr_drv
+        f_motor = abs(th) * (km_dr if th * qv[w[1]] > 0.0 else km_drv)
         # range gears: the clutch torque on the sub-shift output; driven when it drives it
         w_so = qv[w[2]]
         f_range = 0.0
-        for k in range(4):
-            t = tq_cl[k]
+        for t in tq_cl[:4]:
             if t != 0.0:
-                f_range += (t * kr_drv if t * w_so > 0.0 else t * kr_dr) if t > 0.0 else (
-                    -t * kr_drv if t * w_so > 0.0 else -t * kr_dr)
+                f_range += abs(t) * (kr_drv if t * w_so > 0.0 else kr_dr)
         w_ho = qv[w[3]]
         t, t2 = tq_cl[4], tq_cl[5]
         f_dir = abs(t) * (kd_drv if t * w_ho > 0.0 else kd_dr) + abs(t2) * (
