@@ -17,7 +17,7 @@ The paper's sub-shift (PHYSICS.md §1.6), for a shift from range j to range k:
    off-going pack needs after its valve switches until its capacity is gone: while it still
    has capacity, moving the stroke makes the two clutches fight. The TCU's ``t_zero`` is the
    paper's (``[tcu] t_zero_s``: 0.42 s − 0.11 s − 0.02 s = 0.29 s from its published hold
-   and delay); the nominal plant's pack opens 0.255 s after its valve switches (its dumping
+   and delay); the nominal plant's pack opens 0.218 s after its valve switches (its dumping
    pressure reaches the spring preload, ``a_dis·ln(P_line/P_kiss)``,
    :mod:`hmt_mj.plant.hydraulics`), so the hold ends after the pack has opened.
 4. Then the stroke reverses along the new range's speed-ratio line.
@@ -424,7 +424,7 @@ class LaunchTcu:
                 # the leakage offset follows the pressure, which settles while the on-coming
                 # clutch fills; from its kissing point on the stroke must not move (tie-up).
                 # The kiss is seen on the on-coming pressure, not assumed from the balance's
-                # t_S (the paper's balance constant, 0.07 s later than this plant kisses)
+                # t_S (the paper's balance constant, 0.09 s later than this plant kisses)
                 self._hold = self.sync_point(self._lower, obs, self.seq.range)
             ref = self._hold
             self._v_ref = math.nan

@@ -273,11 +273,16 @@ class ClutchParams(ParamsBase):
     piston_area_m2: float = sourced(
         math.pi * (0.090**2 - 0.060**2), ASSUMED + ": piston 90/60 mm, 141 cm²", "m²",
         lo=0.0, lo_open=True)
+    spring_preload_pa: float = sourced(
+        0.6 * BAR_TO_PA, ASSUMED + ": return spring preload 0.6-1.0 bar, the piston's pressure "
+        "as it leaves its seat (the bench runs' fill plateau starts at about 0.7 bar)", "Pa",
+        lo=0.0)
     kiss_pressure_pa: float = sourced(
-        0.6 * BAR_TO_PA, ASSUMED + ": return spring preload 0.6-1.0 bar; only the pressure above "
-        "it clamps the plates (net clamp pressure P - P_kiss). 0.6 bar puts the off-going "
-        "pack's opening a_dis·ln(20/0.6) = 0.255 s after its release: with the torque-balance "
-        "delay, stroke holds of 0.385/0.465 s at 100/300 N·m (paper: 0.42/0.46 s)", "Pa",
+        1.0 * BAR_TO_PA, "measured: the return spring's pressure at full stroke, the kissing "
+        "point (the fill plateau of the bench runs rises to 0.92-0.98 bar before the kiss, "
+        "shared/bench-cases/none/subshift-12-*; PHYSICS.md §3.3: preload 0.6-1.0 bar). Only the "
+        "pressure above it clamps the plates (net clamp pressure P - P_kiss), and a dumping "
+        "pack opens when it falls to it, a_dis·ln(20/1.0) = 0.218 s after its release", "Pa",
         lo=0.0)
     clearance_m: float = sourced(1.75 * MM_TO_M, ASSUMED + ": pack clearance 1.5-2 mm, fill "
                                  "volume about 25 cm³", "m", lo=0.0, lo_open=True)
@@ -285,11 +290,13 @@ class ClutchParams(ParamsBase):
                              lo=0.0)
     td_off_s: float = sourced(0.02, PAPER + ": off-going valve delay", "s", lo=0.0)
     fill_time_s: float = sourced(
-        0.20, "measured: the paper's bench runs (shared/bench/subshift-12-*.csv): the on-coming "
-        "pressure leaves the return spring's plateau 0.27 s after the command, i.e. td_on "
-        "0.07 s + fill 0.20 s (PHYSICS.md §1.6's t_S = 0.34 s is what the paper's t_delay "
-        "pair implies through the gross law: the TCU's belief, TcuParams.kiss_time_s)", "s",
-        lo=0.0, lo_open=True)
+        0.175, "measured: on the independent bench's labelled runs without line sag "
+        "(shared/bench-cases/{none,clutch_drag,shaft_compliance,hsu_leak_growth}/subshift-12-*) "
+        "the on-coming pressure leaves the return spring's plateau 0.241-0.249 s after the "
+        "command: td_on 0.07 s + fill 0.175 s. The paper's bench runs (shared/bench/), which "
+        "carry line sag, kiss at 0.27 s: the sagging line slows the orifice fill. (PHYSICS.md "
+        "§1.6's t_S = 0.34 s is what the paper's t_delay pair implies through the gross law: "
+        "the TCU's belief, TcuParams.kiss_time_s)", "s", lo=0.0, lo_open=True)
     a_dis_s: float = sourced(0.0728, "PHYSICS.md §3.3: 72.8 ms (derived there, §1.6, 0.08 s / "
                              "ln 3 from the paper's t_delay pair)", "s", lo=0.0, lo_open=True)
     a_eng_s: float = sourced(0.050, ASSUMED + ": engagement pressure rise time constant", "s",
@@ -304,6 +311,9 @@ class ClutchParams(ParamsBase):
         super().__post_init__()
         if self.r_inner_m >= self.r_outer_m:
             raise InputError("clutch.r_inner_m: must be smaller than clutch.r_outer_m")
+        if self.spring_preload_pa > self.kiss_pressure_pa:
+            raise InputError("clutch.spring_preload_pa: must not exceed clutch.kiss_pressure_pa "
+                             "(the spring's pressure rises from its preload to the kiss)")
 
     @property
     def r_eff_m(self) -> float:

@@ -7,7 +7,8 @@ The model of one clutch (PHYSICS.md §1.6, §3.3; the paper's Figs 13–15):
 2. **Fill.** With the spool open and the piston not yet at the kissing point, oil fills the
    clearance volume at the rate that fills it in ``fill_time_s`` at the nominal line pressure,
    scaled by sqrt(p_line/p_line,nom) (orifice flow). The piston pressure is the return spring's,
-   rising to ``kiss_pressure_pa``; the pack carries **no torque** before the kissing point.
+   rising with the stroke from its preload ``spring_preload_pa`` to ``kiss_pressure_pa`` at
+   full stroke; the pack carries **no torque** before the kissing point.
 3. **Rise.** From the kissing point the valve-side pressure rises towards the line pressure
    with time constant ``a_eng_s``, and the piston's pressure follows it through the short lag
    ``ring_time_s`` of the seal ring and the plates' compliance taking up the first clamp force
@@ -58,7 +59,7 @@ class ClutchHydraulics:
 
     __slots__ = (
         "n", "dt", "cmd", "spool", "_switch_at", "fill", "p", "p_valve", "p_line", "cap", "_ring",
-        "_k_torque", "_p_kiss", "_tau_eng", "_tau_ring", "_fill_rate", "_p_nom", "_rise",
+        "_k_torque", "_p_kiss", "_p_pre", "_tau_eng", "_tau_ring", "_fill_rate", "_p_nom", "_rise",
         "_dump", "_td_on", "_td_off",
         "_v_fill", "_k_line", "_q_pump_per_rad", "_g_relief", "q_fill", "clamped", "_active",
         "_k_dt", "_q_relief_set", "_relief_den",
@@ -69,6 +70,7 @@ class ClutchHydraulics:
         self.dt = dt_s
         self._k_torque = clutch.torque_per_pa
         self._p_kiss = clutch.kiss_pressure_pa
+        self._p_pre = clutch.spring_preload_pa
         self._fill_rate = 1.0 / clutch.fill_time_s  # fraction of the fill volume per s
         self._p_nom = supply.line_pressure_pa
         self._rise = 1.0 - math.exp(-dt_s / clutch.a_eng_s)
@@ -156,7 +158,7 @@ class ClutchHydraulics:
         """
         dt = self.dt
         p_line = self.p_line
-        p_kiss = self._p_kiss
+        p_kiss, p_pre = self._p_kiss, self._p_pre
         q_fill = 0.0
         p, fill, spool, cap, sw = self.p, self.fill, self.spool, self.cap, self._switch_at
         pv = self.p_valve
@@ -183,7 +185,7 @@ class ClutchHydraulics:
                     if f + fill_scale < 1.0:
                         fill[i] = f + fill_scale
                         q_fill += fill_scale * self._v_fill / dt
-                        p[i] = pv[i] = p_kiss * fill[i]
+                        p[i] = pv[i] = p_pre + (p_kiss - p_pre) * fill[i]
                         clamped[i] = False
                         cap[i] = 0.0  # at most the spring's pressure: nothing clamps yet
                     else:
@@ -213,7 +215,7 @@ class ClutchHydraulics:
                 p[i] = pv[i] = pi
                 if pi < p_kiss:
                     # the return spring pushes the piston back: the pack is open
-                    fi = pi / p_kiss if p_kiss > 0.0 else 0.0
+                    fi = (pi - p_pre) / (p_kiss - p_pre) if pi > p_pre < p_kiss else 0.0
                     fill[i] = fi
                     cap[i] = 0.0
                     if fi < 1e-3:

@@ -22,7 +22,7 @@ The spec
 
     [random]                         # `samples` seeded draws, the same draws at every grid point
     clutch.mu = { dist = "relative", spread = 0.10 }       # nominal · U(1 − 0.1, 1 + 0.1)
-    clutch.fill_time_s = { dist = "uniform", low = 0.18, high = 0.22 }
+    clutch.fill_time_s = { dist = "uniform", low = 0.16, high = 0.19 }
     clutch.a_dis_s = { dist = "normal", mean = 0.0728, std = 0.004 }
 
     [[analysis]]                     # optional post-processing (hmt_mj.sweep.stats)

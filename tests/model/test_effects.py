@@ -146,10 +146,13 @@ def test_line_sag_and_circuit_a_plateau(nominal_shift: RunResult) -> None:
     pre = (t > T0) & (t < t_dump)
     res_off = r["p_cl1_pa"][pre] - r0["p_cl1_pa"][pre]
     assert res_off.min() < -2.0 * BAR_TO_PA
-    # the fill flow is ∝ dP_on/dt (P_on = P_kiss·fill); an open valve's pressure relaxes to the
-    # line with a_eng, so the residual is the fill flow seen through that first-order lag
+    # the fill flow is ∝ d(P_on − P_pre)/dt (P_on = P_pre + (P_kiss − P_pre)·fill, the spring's
+    # pressure over the stroke; the step to the preload as the valve opens moves no oil); an
+    # open valve's pressure relaxes to the line with a_eng, so the residual is the fill flow
+    # seen through that first-order lag
     a = math.exp(-p.sim.plant_dt_s / cl.a_eng_s)
-    q_seen = lfilter([1.0 - a], [1.0, -a], np.gradient(r["p_cl2_pa"], t))[pre]
+    stroke = np.clip(r["p_cl2_pa"] - cl.spring_preload_pa, 0.0, None)
+    q_seen = lfilter([1.0 - a], [1.0, -a], np.gradient(stroke, t))[pre]
     assert np.corrcoef(res_off, q_seen)[0, 1] < -0.9
     # §5 item 2 / bench INDEX: after the kissing point the on-coming pressure stays at
     # P_SV = 5 bar for V_A/q_avail = 0.15 s, then rises; the nominal one has risen by then
