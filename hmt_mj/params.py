@@ -461,11 +461,13 @@ class LineSagParams(ParamsBase):
         5.0 * BAR_TO_PA, "PHYSICS.md §3.3 P_SV (assumed); shared/bench/INDEX.md: ~5 bar plateau "
         "after the kissing point", "Pa", lo=0.0)
     supply_flow_m3_s: float = sourced(
-        80.0e-6, "PHYSICS.md §5 item 1 (assumed): flow left for the clutch line after the "
-        "priority consumers; sag p_nom·(q/q_fill)² = 15 bar as on the bench (19.6 -> 15.4 bar)",
+        124.0e-6, "PHYSICS.md §5 item 1 (assumed): flow left for the clutch line after the "
+        "priority consumers; sag p_nom·(q/q_fill)² = 15.4 bar as on the bench (19.6 -> 15.4 "
+        "bar), with the nominal fill flow q_fill = 24.7 cm³ / 0.175 s = 141 cm³/s (the bench's "
+        "sagging fill is 0.199/0.175 = 1.14 = sqrt(20/15.4) times slower, consistent)",
         "m³/s", lo=0.0, lo_open=True)
     lube_fill_volume_m3: float = sourced(
-        12.0e-6, "PHYSICS.md §5 item 2 (assumed): circuit A volume; plateau V_A/q = 0.15 s (bench "
+        18.6e-6, "PHYSICS.md §5 item 2 (assumed): circuit A volume; plateau V_A/q = 0.15 s (bench "
         "~0.15 s, PHYSICS.md 0.1-0.2 s)", "m³", lo=0.0)
 
 

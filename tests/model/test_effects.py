@@ -17,7 +17,7 @@ from scipy.signal import lfilter
 from hmt_mj.controllers.stroke import OpenLoopStroke
 from hmt_mj.errors import InputError
 from hmt_mj.experiments.scenarios import run_subshift
-from hmt_mj.params import Params, load_params
+from hmt_mj.params import LineSagParams, Params, load_params
 from hmt_mj.physics.topology import CLUTCHES, clutch_ratio
 from hmt_mj.plant.effects import REGISTRY, from_params, names
 from hmt_mj.plant.effects.slip_friction import SlipFrictionParams
@@ -132,7 +132,8 @@ def test_line_sag_and_circuit_a_plateau(nominal_shift: RunResult) -> None:
     sp = p.supply
     cl = p.clutch
     q_fill = cl.fill_volume_m3 / cl.fill_time_s
-    q_avail = p.effects["line_sag"].get("supply_flow_m3_s", 80.0e-6)
+    law = LineSagParams()  # the defaults: on(line_sag={})
+    q_avail = law.supply_flow_m3_s
     # PHYSICS §5 item 1: during the fill the line sags to where the orifice fill flow
     # q_fill·sqrt(p/p_nom) equals the supply: p_sag = p_nom·(q_avail/q_fill)² (15 bar)
     p_sag = sp.line_pressure_pa * (q_avail / q_fill) ** 2
@@ -158,7 +159,7 @@ def test_line_sag_and_circuit_a_plateau(nominal_shift: RunResult) -> None:
     # P_SV = 5 bar for V_A/q_avail = 0.15 s, then rises; the nominal one has risen by then
     kiss = np.nonzero(r["cap_cl2_nm"] > 0.0)[0][0]
     t_k = t[kiss]
-    t_sv = 12.0e-6 / q_avail
+    t_sv = law.lube_fill_volume_m3 / q_avail
     # (it approaches P_SV with a_eng = 50 ms from the kiss, as on the bench: 4.3 bar 80 ms and
     # 4.8 bar 140 ms after the kiss in shared/bench/subshift-12-100nm.csv)
     window = (t >= t_k) & (t < t_k + t_sv - 0.005)
@@ -171,8 +172,14 @@ def test_line_sag_and_circuit_a_plateau(nominal_shift: RunResult) -> None:
     at_psv = (r["p_line_pa"] < 5.5 * BAR_TO_PA) & (t > t_k - 0.01)
     assert np.sum(at_psv) * p.sim.plant_dt_s == pytest.approx(t_sv, abs=0.01)
     assert r["p_cl2_pa"][-1] > 19.0 * BAR_TO_PA  # risen after the plateau
-    # §5 item 1: output torque below the model just before S (the kiss came late)
-    assert r["tq_out_nm"][kiss - 30: kiss].min() < 80.0
+    # §5 item 1: just before S the off-going clutch holds less than in the nominal model (its
+    # pressure fell with the line, and the kiss came late); where that is less than the load,
+    # the output torque falls below it (with the paper's 0.11 s delay the nominal plant's pack
+    # still holds 107 N·m at the late kiss, as on the bench: no dip there)
+    w = slice(kiss - 30, kiss)
+    assert np.all(r["cap_cl1_nm"][w] < 0.9 * r0["cap_cl1_nm"][w])
+    short = r["cap_cl1_nm"][w] < 100.0
+    assert np.all(r["tq_out_nm"][w][short] < 100.0)
 
 
 # ---------------------------------------------------------------- 2. hsu_leakage_pressure
