@@ -174,6 +174,23 @@ def _fit_model(name: str | None) -> dict[str, Any]:
     try:
         obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
                         enable=enable)
+        if name is not None:
+            # the declared parameters start where the baseline ended, unless their nominal
+            # values fit better with the effect in: the baseline's optimum may have moved a
+            # declared parameter far to mimic the effect (a fill time stretched to the late
+            # kiss a sagging line makes), from where the joint fit does not come back
+            x_nom = {f.key: f.start for f in ctx["declared"]}
+            x_a = np.array([f.start for f in free])
+            x_b = np.array([x_nom.get(f.key, f.start) for f in free])
+            if not np.array_equal(x_a, x_b):
+                r_a, r_b = obj.residual(x_a), obj.residual(x_b)
+                if float(r_b @ r_b) < float(r_a @ r_a):
+                    free = [dataclasses.replace(f, start=x_nom.get(f.key, f.start))
+                            for f in free]
+                    n_sims = obj.n_sims
+                    obj = Objective(ctx["runs"], base, free, channels=ctx["channels"],
+                                    sigma=ctx["sigma"], enable=enable)
+                    obj.n_sims += n_sims  # the two start evaluations are counted
         # the compass search: every free parameter, a candidate's own ones first (the declared
         # ones start at the baseline's optimum, which may have compensated for the effect)
         keys = sorted((f.key for f in free), key=lambda k: not k.startswith("effects."))

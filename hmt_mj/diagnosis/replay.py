@@ -3,11 +3,15 @@
 A replay feeds the run's *inputs* (``role == "input"`` in :data:`hmt_mj.io.measurement.CHANNELS`)
 to the model from the run's declared initial state:
 
-* ``w_in_rad_s`` is the traction motor's speed set point (the model's speed loop then adds its
-  own droop), ``tq_load_nm`` the dynamometer's load torque set point, both linearly
-  interpolated onto the plant grid. The measured speed is first low-pass filtered (zero-phase
-  2nd-order Butterworth, :data:`W_IN_CUTOFF_HZ`): the speed loop's gain (400 N·m·s/rad) would
-  otherwise turn 0.5 r/min of sensor noise into ±20 N·m of drive torque;
+* ``w_in_rad_s`` is the input shaft's measured speed, which the traction motor held: the
+  model's speed loop gets it as its set point plus the droop that the measured input torque
+  needs, ``w_set = w_meas + tq_in_meas/k_v`` (without ``tq_in_nm``, the measured speed alone,
+  and the replayed shaft runs ``T/k_v`` slow: 0.13 rad/s at 50 N·m, which the motor speed
+  carries through the planetary). ``tq_load_nm`` is the dynamometer's load torque set point.
+  Both are linearly interpolated onto the plant grid. The measured speed and torque are first
+  low-pass filtered (zero-phase 2nd-order Butterworth, :data:`W_IN_CUTOFF_HZ`): the speed
+  loop's gain (400 N·m·s/rad) would otherwise turn 0.5 r/min of sensor noise into ±20 N·m of
+  drive torque;
 * ``u_stroke`` (the swash-plate valve command the bench TCU actually sent) and the on/off valve
   commands ``cmd_cl1`` … ``cmd_rev`` are played back by :class:`ReplayTcu` with a zero-order
   hold at the run's sample times;
@@ -308,8 +312,11 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
     n = round(duration / plant_dt) + 1 + n_pre
     t0_sim = t0 - n_pre * plant_dt
     grid = t0_sim + np.arange(n) * plant_dt  # np.interp holds the first sample before t0
-    w_in = np.interp(grid, t_run, smooth_speed(np.asarray(run["w_in_rad_s"]),
-                                               run.sample_rate_hz))
+    w_set = smooth_speed(np.asarray(run["w_in_rad_s"]), run.sample_rate_hz)
+    if run.has("tq_in_nm"):  # the droop the measured torque needs (see the module docstring)
+        w_set = w_set + smooth_speed(np.asarray(run["tq_in_nm"]), run.sample_rate_hz) / (
+            p.drive.speed_gain_nm_s_rad)
+    w_in = np.interp(grid, t_run, w_set)
     tq_load = np.interp(grid, t_run, run["tq_load_nm"])
     tcu = ReplayTcu(run, period_s=plant_dt, initial_valves=init.engaged(), u0=0.0)
     # The run's time base may not start at 0: the controller sees run time.
@@ -323,7 +330,10 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
 
 
 def smooth_speed(w: np.ndarray, fs_hz: float, cutoff_hz: float = W_IN_CUTOFF_HZ) -> np.ndarray:
-    """Zero-phase 2nd-order Butterworth low-pass of a measured speed (rad/s)."""
+    """Zero-phase 2nd-order Butterworth low-pass of a measured input signal.
+
+    The input speed, and the input torque that sets the speed loop's droop.
+    """
     from scipy import signal
 
     if cutoff_hz <= 0 or cutoff_hz >= 0.5 * fs_hz or w.size < MIN_REPLAY_SAMPLES:

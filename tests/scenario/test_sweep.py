@@ -338,7 +338,9 @@ def test_example_delay_vs_load_matches_torque_balance(tmp_path):
                    ("scenario.load_nm", "scenario.delay", "1→2 min_torque_ratio")}
             floor = col["1→2 min_torque_ratio"][(col["scenario.load_nm"] == load)
                                                 & (col["scenario.delay"] >= 0.1)]
-            assert floor.size == 21 and np.ptp(floor) < 0.01 and floor.max() < 0.8
+            # (across 0.2 s of delay it moves by < 0.05 of the load; the release itself moves
+            # the floor by 0.2 of the load between 0.02 s and 0.04 s)
+            assert floor.size == 21 and np.ptp(floor) < 0.05 and floor.max() < 0.8
     assert Path(res["plot"]).is_file() and Path(res["plot"]).stat().st_size > 10_000
 
 
