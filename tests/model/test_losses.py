@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.stroke import OpenLoopStroke
+from hmt_mj.controllers.stroke import OpenLoopStroke
 from hmt_mj.experiments.scenarios import run_subshift
 from hmt_mj.params import Params
 from hmt_mj.plant.losses import lossless
