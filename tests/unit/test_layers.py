@@ -184,6 +184,21 @@ def test_controllers_ship_inside_the_package():
         assert top.split() == ["hmt_mj"], f"top-level packages installed: {top.split()}"
 
 
+def test_tests_and_benchmarks_import_the_controllers_as_installed():
+    # a non-editable install has no top-level "controllers" package: a test or benchmark that
+    # imports it passes in a source checkout and fails on a fresh machine (it did once)
+    bad = []
+    for folder in ("tests", "benchmarks", "examples"):
+        for f in sorted((ROOT / folder).rglob("*.py")):
+            for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"), filename=str(f))):
+                names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                         [node.module or ""] if isinstance(node, ast.ImportFrom)
+                         and not node.level else [])
+                bad += [f"{f.relative_to(ROOT)}:{node.lineno}: {n}" for n in names
+                        if n == "controllers" or n.startswith("controllers.")]
+    assert not bad, "import hmt_mj.controllers instead: " + "; ".join(bad)
+
+
 @pytest.mark.parametrize("text, module, expect", [
     ("from hmt_mj.cli.output import x\n", "hmt_mj.sweep.core", "hmt_mj.cli.output"),
     ("def f():\n    from hmt_mj.params import Params\n", "hmt_mj.sim.loop", "late"),
