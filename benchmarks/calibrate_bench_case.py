@@ -35,7 +35,8 @@ def main() -> None:
     max_nfev, search = int(sys.argv[3]), int(sys.argv[4])
     names = ["subshift-12-nodelay", "subshift-12-100nm", "subshift-12-300nm"]
     runs = [load_run(shared_dir() / "bench-cases" / case / f"{n}.json") for n in names]
-    p0 = Params()
+    import json, os
+    p0 = Params().replace(json.loads(os.environ['OVR'])) if os.environ.get('OVR') else Params()
     before = [compare(r, replay(r, p0)) for r in runs]
     for r, b in zip(runs, before, strict=True):
         print("before", r.name, show(b), flush=True)
@@ -44,7 +45,12 @@ def main() -> None:
     fps = [free_parameter(p0, k, rel=(0.25, 8.0)) if "drag" in k else free_parameter(p0, k)
            for k in keys]
     t = time.time()
-    cal = calibrate(runs, fps, p0, channels=chans, max_nfev=max_nfev, search_evals=search)
+    from hmt_mj.diagnosis.calibrate import Objective
+    obj = Objective(runs, p0, fps, channels=chans)
+    cal = calibrate(runs, fps, p0, channels=chans, max_nfev=max_nfev, search_evals=search, objective=obj)
+    import os
+    if os.environ.get('DUMP'):
+        np.savez(os.environ['DUMP'], res=cal.residual, jac=cal.jac, run=obj.layout.run, chan=obj.layout.chan, x=cal.x, keys=np.array([f.key for f in fps]))
     print("wall", time.time() - t, cal.status, cal.message, flush=True)
     for row in cal.table():
         k = row["parameter"]

@@ -302,10 +302,13 @@ class ClutchParams(ParamsBase):
     a_eng_s: float = sourced(0.050, ASSUMED + ": engagement pressure rise time constant", "s",
                              lo=0.0, lo_open=True)
     ring_time_s: float = sourced(
-        0.015, "assumed: lag of the piston pressure behind the valve's after the kissing point, "
-        "while the seal ring and the plates' compliance take up the first clamp force (the "
-        "paper's AMESim clutch model gives the rubber ring a nonlinear stiffness; on the bench "
-        "runs the on-coming pressure leaves the spring plateau over 10-20 ms)", "s", lo=0.0)
+        0.0, "measured: lag of the piston pressure behind the valve side's after the kissing "
+        "point (a seal ring or plate compliance taking up the first clamp force would make it). "
+        "None on the independent bench: on shared/bench-cases/none/subshift-12-* the on-coming "
+        "pressure leaves the spring plateau with its full slope (P_l - P)/a_eng, 0.33-0.37 "
+        "bar/ms, in the first millisecond, and the output torque ramps from the kiss with a "
+        "kink; a 15 ms lag made the calibration move mu +15 % to make up for the slow start. "
+        "Kept as a parameter for a pack whose pressure rounds off at the kiss", "s", lo=0.0)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -477,7 +480,8 @@ class OpenClutchDragParams(ParamsBase):
 
     drag_nm_s_rad: float = sourced(
         0.086, "PHYSICS.md §5 item 10 (estimate, assumed): 4.5/13.6/27 N·m at 500/1500/3000 r/min "
-        "pack slip", "N·m·s/rad", lo=0.0)
+        "of slip, torque and slip referred to the sub-shift output (the form the independent "
+        "bench declares its drag in, shared/bench-cases/INDEX.md)", "N·m·s/rad", lo=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)

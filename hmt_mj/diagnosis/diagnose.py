@@ -5,20 +5,29 @@ Procedure (``docs/diagnosis.md`` explains the choices):
 1. **Before.** Replay every run with the nominal parameters; per-channel errors and residual
    analysis (:mod:`hmt_mj.analysis.residual`). The residual weights ``σ`` (run, channel) are the
    nominal RMS residuals, fixed for every model below, so that all costs are comparable.
-2. **Baseline.** Calibrate the declared parameters (default :data:`DECLARED`) alone. 3.
-**Candidates.** For every effect of the library (:func:`hmt_mj.plant.effects.names`), switch it on
-   and fit its key parameters (:func:`candidate_parameters`) together with the declared ones,
-   starting from the baseline optimum. The candidates run in a process pool (2 workers).
-4. **Cross-validation.** The samples are split in alternating time blocks (``block_s``, 0.1 s)
+2. **Baseline.** Calibrate the declared parameters (default :data:`DECLARED`) alone.
+3. **Screening.** Every candidate is first scored cheaply (:func:`_screen`): switched on at its
+   default parameters with the declared ones at the baseline optimum, one replay of the runs and
+   one more per effect parameter (its finite-difference Jacobian) give, with the baseline's own
+   Jacobian for the declared parameters, a linearised bounded least-squares fit of all of them
+   together; one replay at that fit's step checks it. A candidate whose predicted and checked
+   in-sample gains over the baseline's cost both stay below :data:`SCREEN_MIN_GAIN` (half the
+   held-out gain the rule asks) is not fitted in full. The screen costs ``2 + k_effect``
+   replays of each run, a full fit ``search + nfev·(k + 1)`` (k ≈ 10).
+4. **Candidates.** Every candidate that passed the screen is switched on and its key
+   parameters (:func:`candidate_parameters`) are fitted together with the declared ones,
+   starting from the best of the baseline optimum, the nominal values and the screen's step.
+   Screen and fits run in a process pool (2 workers).
+5. **Cross-validation.** The samples are split in alternating time blocks (``block_s``, 0.1 s)
    into two folds. For each model and fold, the parameters are re-estimated on the other fold
    only, by one Gauss–Newton step from the full-data optimum (with the Jacobian already at
    hand), and the model is *simulated* at them; the held-out fold's weighted sum of squares is
    the held-out error. ``gain_cv = 1 − H_candidate / H_baseline``.
-5. **Information criteria.** ``AIC = m_eff·ln(S/m) + 2k``, ``BIC = m_eff·ln(S/m) + k·ln m_eff``
+6. **Information criteria.** ``AIC = m_eff·ln(S/m) + 2k``, ``BIC = m_eff·ln(S/m) + k·ln m_eff``
    with ``S`` the weighted cost of the full fit, ``m`` the number of residual samples and
    ``m_eff = m/τ`` (``τ`` the baseline residual's integrated autocorrelation time): the
    penalty counts the extra parameters against the *effective* number of independent samples.
-6. **Ranking and decision.** Candidates are ranked by ``gain_cv``. The best is accepted only if
+7. **Ranking and decision.** Candidates are ranked by ``gain_cv``. The best is accepted only if
    all of :data:`RULE` hold: held-out gain ≥ 5 %, ``ΔBIC = BIC − BIC_baseline ≤ −10``, and a
    held-out-independent check that the effect acts where it claims: the weighted sum of
    squares (the fit's weights ``1/σ²``) over its own ``outputs`` channels (the channels it says
@@ -64,6 +73,7 @@ from hmt_mj.units import display_unit
 __all__ = [
     "DECLARED",
     "RULE",
+    "SCREEN_MIN_GAIN",
     "Candidate",
     "Diagnosis",
     "candidate_parameters",
@@ -72,8 +82,17 @@ __all__ = [
 ]
 
 DECLARED: tuple[str, ...] = ("clutch.mu", "clutch.fill_time_s", "clutch.a_dis_s",
-                             "hsu.leakage_m3_s_pa")
-"""Declared parameters calibrated with every model (the baseline's free set)."""
+                             "hsu.leakage_m3_s_pa", "clutch.a_eng_s", "losses.hsu_pump_eta_hm",
+                             "losses.hsu_motor_eta_hm")
+"""Declared parameters calibrated with every model (the baseline's free set).
+
+The clutch's friction, fill, rise and dump, the HSU's leakage and its two mechanical-hydraulic
+efficiencies: the declared physics that sub-shift runs identify (docs/diagnosis.md, "The
+independent bench without effects"). The viscous drags, the kissing pressure and the mesh
+efficiencies are declared physics too, but sub-shift runs do not pin them: calibrated with the
+others on shared/bench-cases/none, the drags moved 25-75 % between leave-one-run-out refits
+and traded against the efficiencies, and freeing them moved μ from +2 % to +4 % of its true
+value."""
 
 RULE: Mapping[str, float] = {"min_gain_cv": 0.05, "max_delta_bic": -10.0,
                              "min_output_gain": 0.20}
@@ -81,6 +100,10 @@ RULE: Mapping[str, float] = {"min_gain_cv": 0.05, "max_delta_bic": -10.0,
 
 MAX_EFFECT_PARAMS = 3
 """At most this many parameters of an effect are fitted."""
+
+SCREEN_MIN_GAIN = 0.025
+"""In-sample gain over the baseline's cost a candidate's screen must predict (or its checked
+step reach) to be fitted in full: half the held-out gain :data:`RULE` asks."""
 
 
 def candidate_parameters(name: str, params: Params) -> list[FreeParameter]:
@@ -179,24 +202,33 @@ def _fit_model(name: str | None) -> dict[str, Any]:
             # values fit better with the effect in: the baseline's optimum may have moved a
             # declared parameter far to mimic the effect (a fill time stretched to the late
             # kiss a sagging line makes), from where the joint fit does not come back
+            # (and the screen's linearised step, where it did better than both)
             x_nom = {f.key: f.start for f in ctx["declared"]}
-            x_a = np.array([f.start for f in free])
-            x_b = np.array([x_nom.get(f.key, f.start) for f in free])
-            if not np.array_equal(x_a, x_b):
-                r_a, r_b = obj.residual(x_a), obj.residual(x_b)
-                if float(r_b @ r_b) < float(r_a @ r_a):
-                    free = [dataclasses.replace(f, start=x_nom.get(f.key, f.start))
-                            for f in free]
-                    n_sims = obj.n_sims
-                    obj = Objective(ctx["runs"], base, free, channels=ctx["channels"],
-                                    sigma=ctx["sigma"], enable=enable)
-                    obj.n_sims += n_sims  # the two start evaluations are counted
+            starts = [np.array([f.start for f in free]),
+                      np.array([x_nom.get(f.key, f.start) for f in free])]
+            x_scr = ctx.get("screen_x", {}).get(name)
+            if x_scr is not None:
+                starts.append(np.array([x_scr.get(f.key, f.start) for f in free]))
+            costs = [float(r @ r) for r in (obj.residual(x) for x in starts)]
+            best = int(np.argmin(costs))
+            if best:
+                free = [dataclasses.replace(f, start=float(v))
+                        for f, v in zip(free, starts[best], strict=True)]
+                n_sims = obj.n_sims
+                obj = Objective(ctx["runs"], base, free, channels=ctx["channels"],
+                                sigma=ctx["sigma"], enable=enable)
+                obj.n_sims += n_sims  # the start evaluations are counted
         # the compass search: every free parameter, a candidate's own ones first (the declared
         # ones start at the baseline's optimum, which may have compensated for the effect)
         keys = sorted((f.key for f in free), key=lambda k: not k.startswith("effects."))
         cal = calibrate(ctx["runs"], free, base, objective=obj, max_nfev=ctx["max_nfev"],
                         diff_step=ctx["diff_step"], search_evals=ctx["search_evals"],
                         search_keys=keys)
+        if name is None:  # the screen linearises around the baseline optimum
+            dxdu = np.array([f.dx_du(f.to_u(float(v))) for f, v in zip(cal.free, cal.x,
+                                                                     strict=True)])
+            ctx["base_jac_u"] = np.asarray(cal.jac) * dxdu
+            ctx["base_cost"] = cal.cost
         folds = _folds(obj, ctx["block_s"])
         held = _heldout(obj, cal, folds)
         results = obj.simulate(cal.x)
@@ -208,6 +240,58 @@ def _fit_model(name: str | None) -> dict[str, Any]:
                    cost=cal.cost, cost0=cal.cost0, m=cal.n_residuals, tau=cal.tau,
                    status=cal.status.value, message=cal.message, heldout=held,
                    errors=errors, n_sims=obj.n_sims, trace=list(cal.cost_trace))
+    except (SimulationError, InputError, ValueError, np.linalg.LinAlgError) as exc:
+        out["message"] = f"{type(exc).__name__}: {exc}"
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def _screen(name: str) -> dict[str, Any]:
+    """Cheap score of one candidate: a linearised fit around the baseline optimum.
+
+    The effect is switched on at its default parameters and the declared ones at the baseline's
+    optimum (one replay of every run); the effect parameters' finite-difference Jacobian (one
+    replay each) and the baseline's Jacobian of the declared parameters give the linearised
+    residual ``r0 + J·Δu``, minimised over the box by :func:`scipy.optimize.lsq_linear`; one
+    replay at ``u0 + Δu`` checks it. ``gain`` is the larger of the predicted and the checked
+    in-sample gains over the baseline's cost.
+    """
+    from scipy import optimize
+
+    ctx = _CTX
+    t0 = time.perf_counter()
+    out: dict[str, Any] = {"name": name, "ok": False, "gain": -math.inf, "predicted": -math.inf,
+                           "checked": -math.inf, "n_sims": 0}
+    try:
+        base = set_values(ctx["base"], ctx["x_base"], enable=(name,))
+        declared = [dataclasses.replace(f, start=ctx["x_base"][f.key]) for f in ctx["declared"]]
+        own = candidate_parameters(name, base)
+        free = declared + own
+        obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
+                        enable=(name,))
+        u0 = np.array([f.to_u(f.start) for f in free])
+        r0 = obj.residual_u(u0)
+        # the effect's columns by forward differences (as fd_jacobian steps them); the
+        # declared ones from the baseline
+        step = ctx["diff_step"]
+        j_own = np.empty((r0.size, len(own)))
+        for i in range(len(declared), len(free)):
+            h = step if u0[i] + step <= 1.0 else -step
+            v = u0.copy()
+            v[i] += h
+            j_own[:, i - len(declared)] = (obj.residual_u(v) - r0) / h
+        jac = np.hstack([ctx["base_jac_u"], j_own])
+        lin = optimize.lsq_linear(jac, -r0, bounds=(-u0, 1.0 - u0), lsmr_tol="auto")
+        u1 = np.clip(u0 + lin.x, 0.0, 1.0)
+        r1 = obj.residual_u(u1)
+        s_base = float(ctx["base_cost"])
+        pred = 1.0 - float(np.sum((r0 + jac @ lin.x) ** 2)) / s_base
+        checked = 1.0 - float(r1 @ r1) / s_base
+        x1 = {f.key: f.to_x(float(v)) for f, v in zip(free, u1, strict=True)}
+        out.update(ok=True, predicted=pred, checked=checked, gain=max(pred, checked),
+                   start_gain=1.0 - float(r0 @ r0) / s_base,
+                   x=x1 if float(r1 @ r1) < float(r0 @ r0) else None,
+                   n_sims=obj.n_sims)
     except (SimulationError, InputError, ValueError, np.linalg.LinAlgError) as exc:
         out["message"] = f"{type(exc).__name__}: {exc}"
     out["wall_s"] = time.perf_counter() - t0
@@ -249,9 +333,14 @@ class Candidate:
     reasons : list of str
         Which rule failed (empty if it passed).
     n_sims, wall_s : int, float
-        Replays and wall time spent.
+        Replays and wall time spent (the full fit; the screen's are in ``screen``).
     ok : bool
         False if the fit failed (``message`` says why).
+    screen : dict
+        The screen's result (:func:`_screen`): ``predicted`` and ``checked`` in-sample gains,
+        ``gain`` (the larger), ``passed``, ``n_sims``, ``wall_s``.
+    fitted : bool
+        False for a candidate the screen kept from the full fit (its scores are NaN).
     """
 
     name: str
@@ -271,6 +360,8 @@ class Candidate:
     wall_s: float = 0.0
     ok: bool = True
     message: str = ""
+    screen: dict[str, Any] = field(default_factory=dict)
+    fitted: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (per-channel errors included)."""
@@ -279,7 +370,8 @@ class Candidate:
                 "cost": self.cost, "heldout": self.heldout, "output_gain": self.output_gain,
                 "outputs": list(self.outputs), "accepted": self.accepted,
                 "reasons": self.reasons, "ok": self.ok, "message": self.message,
-                "n_sims": self.n_sims, "wall_s": self.wall_s}
+                "n_sims": self.n_sims, "wall_s": self.wall_s, "fitted": self.fitted,
+                "screen": {k: v for k, v in self.screen.items() if k != "x"}}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -326,6 +418,9 @@ class Diagnosis:
     summary: str = ""
     wall_s: float = 0.0
     workers: int = 1
+    replays: dict[str, int] = field(default_factory=dict)
+    """Replays of single runs spent per stage: ``nominal``, ``baseline``, ``screen``, ``fit``
+    (the full candidate fits), ``final``."""
     findings: tuple[str, ...] = ()
     """What the declared-parameter baseline says about the declared physics: every declared
     parameter that ended at a bound or whose interval is infinite
@@ -366,7 +461,7 @@ class Diagnosis:
                                **{k: v for k, v in r.to_dict().items() if k != "channel"}}
                               for k, name in enumerate(self.runs)
                               for c, r in self.residual_after[k].items()],
-                "wall_s": self.wall_s, "workers": self.workers}
+                "wall_s": self.wall_s, "workers": self.workers, "replays": dict(self.replays)}
 
 
 def _ic(cost: float, m: int, m_eff: float, k: int) -> tuple[float, float]:
@@ -415,6 +510,8 @@ def _candidate(d: Mapping[str, Any], name: str, base: Mapping[str, Any] | None,
 
 def _rule(c: Candidate) -> list[str]:
     why = []
+    if not c.fitted:
+        return [c.message]
     if not c.ok:
         return [f"fit failed: {c.message}"]
     if c.gain_cv < RULE["min_gain_cv"]:
@@ -510,6 +607,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     declared_fp = [free_parameter(p0, k) for k in declared]
     probe = Objective(runs_l, p0, declared_fp, channels=chans)
     sigma = probe.sigma
+    probe_sims = probe.n_sims
     say(f"nominal replay done ({len(runs_l)} run(s), channels {', '.join(chans)})")
     _CTX.clear()
     _CTX.update(runs=runs_l, base=p0, declared=declared_fp, channels=chans, sigma=sigma,
@@ -529,24 +627,54 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     for f in base_findings:
         say(f"baseline: finding: {f}")
     m_eff = base_d["m"] / max(base_d["tau"], 1.0)
-    # 3. candidates
+    # 3. screen, 4. full fits of the candidates that passed it
     pool = _pool(min(workers, len(cands)))
     try:
         if pool is None:
-            raw = [_fit_model(c) for c in cands]
+            screens = [_screen(c) for c in cands]
         else:
-            raw = list(pool.map(_fit_model, cands))
+            screens = list(pool.map(_screen, cands))
+        for sc in screens:
+            sc["passed"] = bool(sc["ok"] and sc["gain"] >= SCREEN_MIN_GAIN)
+            say(f"screen {sc['name']}: predicted {100 * sc['predicted']:.1f} %, checked "
+                f"{100 * sc['checked']:.1f} % ({'fit' if sc['passed'] else 'not fitted'}, "
+                f"{sc['n_sims']} replays, {sc['wall_s']:.1f} s)")
+        to_fit = [sc["name"] for sc in screens if sc["passed"]]
+        _CTX["screen_x"] = {sc["name"]: sc["x"] for sc in screens
+                            if sc["passed"] and sc.get("x")}
+        if pool is not None and to_fit:  # the workers were forked before screen_x was set
+            pool.shutdown()
+            pool = _pool(min(workers, len(to_fit)))
+        if pool is None:
+            raw_fit = [_fit_model(c) for c in to_fit]
+        else:
+            raw_fit = list(pool.map(_fit_model, to_fit))
     finally:
         if pool is not None:
             pool.shutdown()
+    fitted = dict(zip(to_fit, raw_fit, strict=True))
     baseline = _candidate(base_d, "(declared only)", None, m_eff, ())
-    scored = [_candidate(d, c, base_d, m_eff,
-                         tuple(o for o in effect_class(c).outputs if o in chans), sigma)
-              for c, d in zip(cands, raw, strict=True)]
+    scored = []
+    for c, sc in zip(cands, screens, strict=True):
+        outs = tuple(o for o in effect_class(c).outputs if o in chans)
+        if c in fitted:
+            cand = _candidate(fitted[c], c, base_d, m_eff, outs, sigma)
+        else:
+            why = (sc.get("message") or "screen failed") if not sc["ok"] else (
+                f"screened out: the linearised fit predicts an in-sample gain of "
+                f"{100 * sc['predicted']:.1f} % and its step reaches {100 * sc['checked']:.1f} "
+                f"% < {100 * SCREEN_MIN_GAIN:.1f} %")
+            cand = Candidate(name=c, parameters=[], cost=math.nan, heldout=math.nan,
+                             gain_cv=math.nan, aic=math.nan, bic=math.nan, delta_bic=math.nan,
+                             output_gain=math.nan, outputs=outs, errors=[], ok=sc["ok"],
+                             message=why, fitted=False)
+        scored.append(dataclasses.replace(cand, screen=sc))
     for c in scored:
-        say(f"candidate {c.name}: gain_cv {100 * c.gain_cv:.1f} %, ΔBIC {c.delta_bic:+.1f}, "
-            f"own channels {100 * c.output_gain:.1f} % ({c.wall_s:.1f} s)")
-    scored.sort(key=lambda c: (-c.gain_cv, c.bic))
+        if c.fitted:
+            say(f"candidate {c.name}: gain_cv {100 * c.gain_cv:.1f} %, ΔBIC {c.delta_bic:+.1f}, "
+                f"own channels {100 * c.output_gain:.1f} % ({c.wall_s:.1f} s)")
+    scored.sort(key=lambda c: (not c.fitted, -c.gain_cv if c.fitted else -c.screen.get(
+        'gain', -math.inf), c.bic if c.fitted else 0.0))
     accepted = None
     ranked = []
     for i, c in enumerate(scored):
@@ -577,7 +705,12 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
                      residual_after=resid_after, results_before=before_res,
                      results_after=after_res, measured=runs_l, channels=tuple(chans),
                      summary=summary, wall_s=time.perf_counter() - t_wall,
-                     workers=1 if pool is None else min(workers, len(cands)))
+                     workers=max(1, min(workers, len(cands))),
+                     replays={"nominal": len(runs_l) + probe_sims,
+                              "baseline": int(base_d.get("n_sims", 0)),
+                              "screen": int(sum(sc["n_sims"] for sc in screens)),
+                              "fit": int(sum(d.get("n_sims", 0) for d in raw_fit)),
+                              "final": len(runs_l)})
 
 
 def baseline_findings(d: Mapping[str, Any]) -> list[str]:

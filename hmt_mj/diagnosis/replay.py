@@ -71,7 +71,7 @@ slightly off the measured steady state and its start-up transient (≈ 0.1 s) wo
 residual; during the pre-roll it settles on the run's first set points."""
 
 
-W_IN_CUTOFF_HZ = 10.0
+W_IN_CUTOFF_HZ = 25.0
 """Cut-off of the zero-phase low-pass applied to the measured input speed, Hz."""
 
 VALVE_CHANNELS: tuple[str, ...] = tuple(f"cmd_{c.lower()}" for c in CLUTCH_NAMES)

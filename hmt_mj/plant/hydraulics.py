@@ -10,10 +10,10 @@ The model of one clutch (PHYSICS.md §1.6, §3.3; the paper's Figs 13–15):
    rising with the stroke from its preload ``spring_preload_pa`` to ``kiss_pressure_pa`` at
    full stroke; the pack carries **no torque** before the kissing point.
 3. **Rise.** From the kissing point the valve-side pressure rises towards the line pressure
-   with time constant ``a_eng_s``, and the piston's pressure follows it through the short lag
-   ``ring_time_s`` of the seal ring and the plates' compliance taking up the first clamp force
-   (the paper's AMESim model gives the rubber ring a nonlinear stiffness): the clamp force
-   starts with zero slope at the kiss instead of a kink.
+   with time constant ``a_eng_s``, and the piston's pressure follows it through the lag
+   ``ring_time_s`` (a seal ring or the plates' compliance taking up the first clamp force;
+   0 by default, as measured on the independent bench, where the clamp force starts with a
+   kink at the kiss).
 4. **Dump.** With the spool closed the pressure decays exponentially with time constant
    ``a_dis_s`` (72.8 ms, PHYSICS.md §3.3); below the kissing pressure the piston retracts and
    the pack is open.

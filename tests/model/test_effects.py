@@ -265,18 +265,15 @@ def test_open_packs_drag() -> None:
     c = 0.086
     power = 0.0
     for name in CLUTCHES:
-        if name in ("CL1", "FOR"):
-            continue  # clamped: no drag
-        ratio = clutch_ratio(p1, name)[2]
+        if name in ("CL1", "FOR", "REV"):
+            continue  # clamped (CL1, FOR), or a direction pack (not part of the effect)
         s = float(np.mean(r1[f"slip_{name.lower()}_rad_s"][m]))
-        power += c / ratio**2 * s * s  # tendon damping b = c·i_k²
-        if name == "CL4":
-            # §5 item 10: the estimate is 13.6 N·m at 1500 r/min of pack slip (linear)
-            pack = abs(s / ratio)
-            assert c * pack == pytest.approx(13.6 * pack / (1500.0 * RPM_TO_RAD_S), rel=0.02)
+        power += c * s * s  # tendon damping c: the drag c·s referred to the sub-shift output
+    # §5 item 10: the estimate is 13.6 N·m at 1500 r/min of slip (linear in the slip)
+    assert c * 1500.0 * RPM_TO_RAD_S == pytest.approx(13.6, rel=0.02)
     # energy balance at steady state: the input supplies the drag power Σ b·s²
     p_in = [float(np.mean(r["tq_in_nm"][m] * r["w_in_rad_s"][m])) for r in (r0, r1)]
-    assert power > 1000.0
+    assert power > 100.0
     assert p_in[1] - p_in[0] == pytest.approx(power, rel=0.05)
     # the dyno holds the load, so the coupling torque is the load in both
     assert np.mean(r1["tq_out_nm"][m]) == pytest.approx(100.0, abs=0.5)

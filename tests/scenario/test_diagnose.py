@@ -39,10 +39,12 @@ STROKE_EFFECTS = {"swash_rate_limit"}
 
 TRUTH: dict[str, tuple[dict[str, float], float]] = {
     "hsu_leakage_pressure": ({"p_ref_pa": 1.0e7}, 300.0),
-    "slip_friction": ({"static_ratio": 1.8}, 100.0),
+    "slip_friction": ({"static_ratio": 1.8}, 300.0),
 }
 """Effect values and load (N·m) of the "measured" rig where the defaults at 100 N·m are too
-weak to see (the leakage rise needs HSU pressure)."""
+weak to see (the leakage rise needs HSU pressure; at 100 N·m the on-coming pack stops the slip
+the leakage leaves within 2 ms of its kiss, too briefly for a slip-dependent friction to show:
+at 300 N·m the tie-up slip lasts 10 ms)."""
 
 
 def _run_for(effect: str | None, **kw):

@@ -15,8 +15,8 @@ DT = 1e-3
 W_PUMP = 167.55  # input speed, rad/s (1600 r/min)
 
 
-def run(cmd_of_t, engaged, t_end=1.0):
-    h = ClutchHydraulics(P.clutch, P.supply, 2, DT)
+def run(cmd_of_t, engaged, t_end=1.0, params=P):
+    h = ClutchHydraulics(params.clutch, params.supply, 2, DT)
     h.set_engaged(engaged)
     out = []
     for k in range(int(round(t_end / DT))):
@@ -35,13 +35,34 @@ def test_oncoming_no_torque_before_kiss_then_rise():
     assert np.all(cap[t < t_kiss - 2 * DT] == 0.0)  # no torque before the kissing point
     assert cap[np.searchsorted(t, t_kiss + 2 * DT)] > 0.0
     # from the kiss, the valve-side pressure rises towards the line pressure with a_eng (50 ms)
-    # and the piston's follows it through the ring lag: two first-order lags in series
+    # and the piston's follows it through the ring lag: two first-order lags in series (one,
+    # 1 - e^-1 at t = a_eng, with the default ring_time_s = 0)
     t1, t2 = P.clutch.a_eng_s, P.clutch.ring_time_s
     i = np.searchsorted(t, t_kiss + t1)
     p_line = a[i, 5]
     frac = (p[i] - P.clutch.kiss_pressure_pa) / (p_line - P.clutch.kiss_pressure_pa)
-    want = 1.0 - (t1 * math.exp(-1.0) - t2 * math.exp(-t1 / t2)) / (t1 - t2)
+    want = (1.0 - math.exp(-1.0) if t2 == 0.0 else
+            1.0 - (t1 * math.exp(-1.0) - t2 * math.exp(-t1 / t2)) / (t1 - t2))
     assert frac == pytest.approx(want, abs=0.02)
+
+
+def test_ring_lag_rounds_the_rise_at_the_kiss():
+    # with a ring lag the piston's pressure starts with zero slope (two lags in series)
+    p2 = P.replace({"clutch": {"ring_time_s": 0.015}})
+    a0 = run(lambda t: [0, 1] if t >= 0.1 else [0, 0], [0, 0])
+    a1 = run(lambda t: [0, 1] if t >= 0.1 else [0, 0], [0, 0], params=p2)
+    # the kiss: the first sample above the kissing pressure (it falls inside a 1 ms period)
+    k = int(np.argmax(a0[:, 3] > P.clutch.kiss_pressure_pa + 1.0))
+    i = k + 5
+    rise0 = a0[i, 3] - P.clutch.kiss_pressure_pa
+    rise1 = a1[i, 3] - P.clutch.kiss_pressure_pa
+    # 5 ms after the kiss (less up to one period): one lag gives 1 - e^(-5/50) = 9.5 % of the
+    # step, two lags (50 ms, 15 ms) 1 - (50 e^(-0.1) - 15 e^(-1/3))/35 = 1.5 %
+    step = a0[i, 5] - P.clutch.kiss_pressure_pa
+    assert rise0 / step == pytest.approx(1.0 - math.exp(-0.1), abs=0.02)
+    assert rise1 / step == pytest.approx(
+        1.0 - (0.05 * math.exp(-0.1) - 0.015 * math.exp(-1.0 / 3.0)) / 0.035, abs=0.01)
+    assert rise1 < 0.3 * rise0
 
 
 def test_offgoing_dump_is_exponential_72p8ms():
