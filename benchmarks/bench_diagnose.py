@@ -1,11 +1,14 @@
-"""Benchmark: diagnose one sub-shift bench run against the whole effect library.
+"""Benchmark: diagnose sub-shift bench runs against the whole effect library.
 
-Target (issue 6, item 9): at most 180 s of wall time on the project machine, candidates in
-parallel (2 workers). Run on demand::
+Targets: one run at most 60 s, three runs together at most 120 s of wall time on the project
+machine (issue 12 point 5; 2 CPUs, 2 workers). Run on demand::
 
-    python benchmarks/bench_diagnose.py [RUN.json] [--workers N]
+    python benchmarks/bench_diagnose.py [RUN.json ...] [--workers N]
 
-Prints the wall time, the per-candidate fit times and whether the target holds.
+Default: ``shared/bench/subshift-12-100nm`` alone, then the three sub-shift runs of
+``shared/bench-cases/none`` together. Prints the wall time, the replays each stage cost
+(nominal, baseline, screen, full fits, final), every candidate's screen and fit, and whether
+the target holds (exit status 1 if not).
 """
 
 from __future__ import annotations
@@ -18,33 +21,51 @@ from pathlib import Path
 
 from hmt_mj.resources import shared_dir
 
-TARGET_S = 180.0
+TARGET_S = {1: 60.0, 3: 120.0}
+"""Wall-time targets by the number of runs diagnosed together, s (issue 12 point 5)."""
 
 
-def main() -> int:
-    """Run the benchmark; exit status 1 if the target is missed."""
+def bench(paths: list[str], workers: int) -> bool:
+    """Diagnose ``paths`` together; print the costs; return whether the target holds."""
     from hmt_mj.diagnosis.diagnose import diagnose
     from hmt_mj.io.measurement import load_run
     from hmt_mj.plant.effects import names
 
-    shared = shared_dir() or Path("shared")
-    ap = argparse.ArgumentParser()
-    ap.add_argument("run", nargs="?", default=str(shared / "bench" / "subshift-12-100nm.json"))
-    ap.add_argument("--workers", type=int, default=2)
-    args = ap.parse_args()
-    run = load_run(args.run)
-    print(f"diagnosing {run.name} against {len(names())} effects: {', '.join(names())}; "
-          f"{args.workers} workers, {os.cpu_count()} CPUs")
+    runs = [load_run(p) for p in paths]
+    print(f"diagnosing {', '.join(r.name for r in runs)} against {len(names())} effects; "
+          f"{workers} workers, {os.cpu_count()} CPUs")
     t0 = time.perf_counter()
-    d = diagnose(run, workers=args.workers, progress=lambda s: print("  " + s))
+    d = diagnose(runs, workers=workers, progress=lambda s: print("  " + s))
     wall = time.perf_counter() - t0
     for c in d.ranking:
-        print(f"  {c.name:22s} fit {c.wall_s:6.1f} s, {c.n_sims:3d} replays, "
-              f"gain_cv {100 * c.gain_cv:6.1f} %")
+        sc = c.screen
+        fit = (f"fit {c.wall_s:5.1f} s, {c.n_sims:3d} replays, gain_cv {100 * c.gain_cv:6.1f} %"
+               if c.fitted else "not fitted")
+        print(f"  {c.name:22s} screen {100 * sc.get('gain', float('nan')):7.1f} % "
+              f"({sc.get('n_sims', 0):2d} replays) | {fit}")
+    print(f"  replays per stage: {d.replays} (total {sum(d.replays.values())})")
     print(f"accepted: {d.accepted}")
-    ok = wall <= TARGET_S
-    print(f"wall time {wall:.1f} s (target {TARGET_S:.0f} s): {'OK' if ok else 'MISSED'}")
-    return 0 if ok else 1
+    target = TARGET_S.get(len(runs), 40.0 * len(runs))
+    ok = wall <= target
+    print(f"wall time {wall:.1f} s (target {target:.0f} s): {'OK' if ok else 'MISSED'}")
+    return ok
+
+
+def main() -> int:
+    """Run the benchmark; exit status 1 if a target is missed."""
+    shared = shared_dir() or Path("shared")
+    ap = argparse.ArgumentParser()
+    ap.add_argument("runs", nargs="*")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    if args.runs:
+        sets = [args.runs]
+    else:
+        none = shared / "bench-cases" / "none"
+        sets = [[str(shared / "bench" / "subshift-12-100nm.json")],
+                [str(none / f"subshift-12-{n}.json") for n in ("nodelay", "100nm", "300nm")]]
+    ok = [bench(s, args.workers) for s in sets]
+    return 0 if all(ok) else 1
 
 
 if __name__ == "__main__":

@@ -53,6 +53,15 @@ squares, ``m`` residuals, ``k`` parameters), and ``τ ≥ 1`` the residual's int
 autocorrelation time in samples (``1 + 2Σρ_j`` up to the first negative ``ρ_j``, median over the
 channels): neighbouring residual samples are not independent, and ignoring that makes the
 intervals too narrow by ``√τ``. The 95 % interval is ``x ± t_{0.975, m/τ − k} · se``.
+
+That interval assumes the model is right. When several runs are fitted together, a model that
+lacks something is pulled differently by each run; the delete-one-run jackknife measures it
+(:func:`run_jackknife`): the estimate without run ``j`` is one Gauss–Newton step from the joint
+optimum on the other runs' residual (no new replay), and ``se_jack² = (n−1)/n·Σ(x_−j − x̄)²``.
+The reported standard error is the larger of the two. On ``shared/bench-cases/none`` (three
+sub-shift runs, the independent bench) the jackknife widens μ's from 1.5 % to 6 % and the
+leakage coefficient's from 2 % to 5 %: the fits of μ that leave out the no-delay run move it by
+10 %; the model-based interval had excluded the true μ at +3.9 %.
 """
 
 from __future__ import annotations
@@ -83,6 +92,7 @@ __all__ = [
     "get_value",
     "informative_channels",
     "integrated_time",
+    "run_jackknife",
     "set_values",
 ]
 
@@ -587,6 +597,42 @@ def intervals(jac: np.ndarray, residual: np.ndarray, tau: float,
     return se, half, corr
 
 
+def run_jackknife(jac: np.ndarray, residual: np.ndarray, run: np.ndarray) -> np.ndarray:
+    """Delete-one-run jackknife standard errors from the Jacobian at the joint optimum.
+
+    Parameters
+    ----------
+    jac : ndarray, shape (m, k)
+        Jacobian of the weighted residual by the physical parameters.
+    residual : ndarray, shape (m,)
+        Weighted residual at the optimum.
+    run : ndarray of int, shape (m,)
+        Run index of each residual element.
+
+    Returns
+    -------
+    ndarray, shape (k,)
+        ``sqrt((n−1)/n·Σ_j (x_−j − x̄)²)``, with ``x_−j − x`` the Gauss–Newton step on every
+        run but ``j`` (pseudo-inverse: a direction the remaining runs do not identify does not
+        move); zeros with fewer than two runs.
+    """
+    m, k = jac.shape
+    runs = np.unique(run)
+    if runs.size < 2 or k == 0:
+        return np.zeros(k)
+    scale = np.linalg.norm(jac, axis=0)
+    scale[scale == 0.0] = 1.0
+    js = jac / scale
+    steps = []
+    for j in runs:
+        keep = run != j
+        a, b = js[keep], residual[keep]
+        steps.append(-(np.linalg.pinv(a.T @ a, rcond=1e-10) @ (a.T @ b)) / scale)
+    d = np.array(steps)
+    n = runs.size
+    return np.sqrt((n - 1) / n * np.sum((d - d.mean(axis=0)) ** 2, axis=0))
+
+
 def pattern_search(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, f0: float, *,
                    step: float = 0.02, min_step: float | None = None, max_evals: int = 24,
                    dims: Sequence[int] | None = None) -> tuple[np.ndarray, float]:
@@ -763,6 +809,11 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
     jac = jac_u / dxdu
     tau = obj.tau(x)
     se, half, corr = intervals(jac, res, tau)
+    se_jack = run_jackknife(jac, res, obj.layout.run)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        widen = np.where(np.isfinite(se) & (se_jack > se), se_jack / np.where(se > 0, se, 1.0),
+                         1.0)
+    se, half = se * widen, half * widen
     ci = np.column_stack([x - half, x + half])
     out = CalibrationResult(
         params=obj.params_at(x), free=fps, x=_ro(x), x0=_ro(x0), stderr=_ro(se), ci95=_ro(ci),

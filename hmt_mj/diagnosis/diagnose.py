@@ -101,6 +101,9 @@ RULE: Mapping[str, float] = {"min_gain_cv": 0.05, "max_delta_bic": -10.0,
 MAX_EFFECT_PARAMS = 3
 """At most this many parameters of an effect are fitted."""
 
+SCREEN_STEPS = 3
+"""Chord steps of a candidate's screen (the Jacobian kept, one replay of each run per step)."""
+
 SCREEN_MIN_GAIN = 0.025
 """In-sample gain over the baseline's cost a candidate's screen must predict (or its checked
 step reach) to be fitted in full: half the held-out gain :data:`RULE` asks."""
@@ -252,9 +255,11 @@ def _screen(name: str) -> dict[str, Any]:
     The effect is switched on at its default parameters and the declared ones at the baseline's
     optimum (one replay of every run); the effect parameters' finite-difference Jacobian (one
     replay each) and the baseline's Jacobian of the declared parameters give the linearised
-    residual ``r0 + J·Δu``, minimised over the box by :func:`scipy.optimize.lsq_linear`; one
-    replay at ``u0 + Δu`` checks it. ``gain`` is the larger of the predicted and the checked
-    in-sample gains over the baseline's cost.
+    residual ``r0 + J·Δu``, minimised over the box by :func:`scipy.optimize.lsq_linear`; a
+    replay at ``u0 + Δu`` checks it, and up to :data:`SCREEN_STEPS` chord steps (the same
+    Jacobian, the residual re-evaluated) follow while they improve. ``predicted`` is the first
+    linearised gain, ``checked`` the best replayed one, ``gain`` the larger, all in-sample and
+    against the baseline's cost.
     """
     from scipy import optimize
 
@@ -281,17 +286,25 @@ def _screen(name: str) -> dict[str, Any]:
             v[i] += h
             j_own[:, i - len(declared)] = (obj.residual_u(v) - r0) / h
         jac = np.hstack([ctx["base_jac_u"], j_own])
-        lin = optimize.lsq_linear(jac, -r0, bounds=(-u0, 1.0 - u0), lsmr_tol="auto")
-        u1 = np.clip(u0 + lin.x, 0.0, 1.0)
-        r1 = obj.residual_u(u1)
         s_base = float(ctx["base_cost"])
-        pred = 1.0 - float(np.sum((r0 + jac @ lin.x) ** 2)) / s_base
-        checked = 1.0 - float(r1 @ r1) / s_base
-        x1 = {f.key: f.to_x(float(v)) for f, v in zip(free, u1, strict=True)}
+        # chord steps: the Jacobian is kept, the residual re-evaluated (one replay each)
+        u, r, s_best, pred = u0, r0, float(r0 @ r0), -math.inf
+        u_best = u0
+        for _ in range(SCREEN_STEPS):
+            lin = optimize.lsq_linear(jac, -r, bounds=(-u, 1.0 - u), lsmr_tol="auto")
+            if not math.isfinite(pred):
+                pred = 1.0 - float(np.sum((r + jac @ lin.x) ** 2)) / s_base
+            u_n = np.clip(u + lin.x, 0.0, 1.0)
+            r_n = obj.residual_u(u_n)
+            s_n = float(r_n @ r_n)
+            if s_n >= s_best:
+                break
+            u, r, s_best, u_best = u_n, r_n, s_n, u_n
+        checked = 1.0 - s_best / s_base
+        x1 = {f.key: f.to_x(float(v)) for f, v in zip(free, u_best, strict=True)}
         out.update(ok=True, predicted=pred, checked=checked, gain=max(pred, checked),
                    start_gain=1.0 - float(r0 @ r0) / s_base,
-                   x=x1 if float(r1 @ r1) < float(r0 @ r0) else None,
-                   n_sims=obj.n_sims)
+                   x=x1 if s_best < float(r0 @ r0) else None, n_sims=obj.n_sims)
     except (SimulationError, InputError, ValueError, np.linalg.LinAlgError) as exc:
         out["message"] = f"{type(exc).__name__}: {exc}"
     out["wall_s"] = time.perf_counter() - t0
@@ -529,8 +542,8 @@ def fit_channels(runs: Sequence[MeasuredRun],
     """Channels to fit and score (SI names).
 
     A channel is chosen if every run carries it and, in some run, it is either informative
-    (its span exceeds 4× the span floor, :func:`hmt_mj.diagnosis.calibrate.informative_channels`) or
-    misfit by the nominal model (RMS residual above 2× the span floor).
+    (its span exceeds 4× the span floor, :func:`hmt_mj.diagnosis.calibrate.informative_channels`)
+    or misfit by the nominal model (RMS residual above 2× the span floor).
     """
     chosen = set()
     for r, errs in zip(runs, before, strict=True):
@@ -636,7 +649,8 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
             screens = list(pool.map(_screen, cands))
         for sc in screens:
             sc["passed"] = bool(sc["ok"] and sc["gain"] >= SCREEN_MIN_GAIN)
-            say(f"screen {sc['name']}: predicted {100 * sc['predicted']:.1f} %, checked "
+            say(f"screen {sc['name']}: start {100 * sc.get('start_gain', math.nan):.1f} %, "
+                f"predicted {100 * sc['predicted']:.1f} %, checked "
                 f"{100 * sc['checked']:.1f} % ({'fit' if sc['passed'] else 'not fitted'}, "
                 f"{sc['n_sims']} replays, {sc['wall_s']:.1f} s)")
         to_fit = [sc["name"] for sc in screens if sc["passed"]]
