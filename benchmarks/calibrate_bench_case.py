@@ -1,18 +1,25 @@
-"""Declared calibration of one labelled bench case (exploration script for issue 11).
+"""Declared calibration of one labelled bench case (issue 11).
 
     python benchmarks/calibrate_bench_case.py CASE KEY,KEY,... MAX_NFEV SEARCH_EVALS
 
 Replays the three sub-shift runs of ../shared/bench-cases/CASE/ with the nominal parameters,
 calibrates the given parameters on them together and prints the fitted values against the
 truth INDEX.md gives for case `none` (nominal x (1 + deviation)), the findings and the per-channel
-RMS before and after (bar, r/min, N·m). Loss drags get bounds 0.25-8x nominal.
+RMS before and after (bar, r/min, N·m). Loss drags get bounds 0.25-8x nominal. The diagnosis's
+baseline is ``diagnose.DECLARED`` with MAX_NFEV 18 and SEARCH_EVALS 36.
+
+Environment: ``OVR`` a JSON object of parameter overrides for the start model
+(``{"clutch": {"ring_time_s": 0.015}}``); ``DUMP`` a path for an ``.npz`` of the weighted
+residual, the Jacobian and their layout at the optimum.
 """
+import json
+import os
 import sys
 import time
 
 import numpy as np
 
-from hmt_mj.diagnosis.calibrate import calibrate, free_parameter
+from hmt_mj.diagnosis.calibrate import Objective, calibrate, free_parameter
 from hmt_mj.diagnosis.diagnose import fit_channels
 from hmt_mj.diagnosis.replay import compare, replay
 from hmt_mj.io.measurement.readers import load_run
@@ -35,8 +42,7 @@ def main() -> None:
     max_nfev, search = int(sys.argv[3]), int(sys.argv[4])
     names = ["subshift-12-nodelay", "subshift-12-100nm", "subshift-12-300nm"]
     runs = [load_run(shared_dir() / "bench-cases" / case / f"{n}.json") for n in names]
-    import json, os
-    p0 = Params().replace(json.loads(os.environ['OVR'])) if os.environ.get('OVR') else Params()
+    p0 = Params().replace(json.loads(os.environ["OVR"])) if os.environ.get("OVR") else Params()
     before = [compare(r, replay(r, p0)) for r in runs]
     for r, b in zip(runs, before, strict=True):
         print("before", r.name, show(b), flush=True)
@@ -45,12 +51,12 @@ def main() -> None:
     fps = [free_parameter(p0, k, rel=(0.25, 8.0)) if "drag" in k else free_parameter(p0, k)
            for k in keys]
     t = time.time()
-    from hmt_mj.diagnosis.calibrate import Objective
     obj = Objective(runs, p0, fps, channels=chans)
-    cal = calibrate(runs, fps, p0, channels=chans, max_nfev=max_nfev, search_evals=search, objective=obj)
-    import os
-    if os.environ.get('DUMP'):
-        np.savez(os.environ['DUMP'], res=cal.residual, jac=cal.jac, run=obj.layout.run, chan=obj.layout.chan, x=cal.x, keys=np.array([f.key for f in fps]))
+    cal = calibrate(runs, fps, p0, channels=chans, max_nfev=max_nfev, search_evals=search,
+                    objective=obj)
+    if os.environ.get("DUMP"):
+        np.savez(os.environ["DUMP"], res=cal.residual, jac=cal.jac, run=obj.layout.run,
+                 chan=obj.layout.chan, x=cal.x, keys=np.array([f.key for f in fps]))
     print("wall", time.time() - t, cal.status, cal.message, flush=True)
     for row in cal.table():
         k = row["parameter"]
