@@ -809,7 +809,9 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
     jac = jac_u / dxdu
     tau = obj.tau(x)
     se, half, corr = intervals(jac, res, tau)
-    se_jack = run_jackknife(jac, res, obj.layout.run)
+    layout = getattr(obj, "layout", None)  # an objective of one series has no run layout
+    se_jack = (run_jackknife(jac, res, layout.run) if layout is not None
+               else np.zeros(len(fps)))
     with np.errstate(invalid="ignore", divide="ignore"):
         widen = np.where(np.isfinite(se) & (se_jack > se), se_jack / np.where(se > 0, se, 1.0),
                          1.0)

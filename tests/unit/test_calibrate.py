@@ -125,3 +125,21 @@ def test_diagnosis_baseline_findings_from_the_fit_record():
     assert baseline_findings(d) == [
         "the declared physics cannot fit these runs: hsu.leakage_m3_s_pa sits at its lower "
         "bound (1.5e-12 m³/(s·Pa), bounds [1.5e-12, 6e-12])"]
+
+
+def test_run_jackknife_measures_how_the_runs_disagree():
+    # two "runs" whose data say c_1 and c_2 of a model y = x (one parameter): the residual is
+    # r = c_j − x, its Jacobian −1, the joint optimum the mean of c_1 and c_2; leaving out run j
+    # moves it to the other run's c, so the delete-one jackknife's standard error is
+    # sqrt((n−1)/n·Σ(x_−j − x̄)²) = |c_1 − c_2|/2 for n = 2
+    m = 50
+    jac = -np.ones((2 * m, 1))
+    run = np.repeat([0, 1], m)
+    c1, c2 = 0.095, 0.105
+    x = 0.5 * (c1 + c2)
+    residual = np.concatenate([np.full(m, c1 - x), np.full(m, c2 - x)])
+    se = cal.run_jackknife(jac, residual, run)
+    assert se[0] == pytest.approx(abs(c1 - c2) / 2.0, rel=1e-9)
+    # runs that agree: no spread; one run: nothing to leave out
+    assert cal.run_jackknife(jac, np.zeros(2 * m), run)[0] == pytest.approx(0.0, abs=1e-15)
+    assert cal.run_jackknife(jac[:m], residual[:m], run[:m])[0] == 0.0
