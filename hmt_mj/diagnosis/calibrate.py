@@ -493,6 +493,12 @@ class CalibrationResult:
         """The free parameters' keys."""
         return tuple(f.key for f in self.free)
 
+    def jac_u(self) -> np.ndarray:
+        """The Jacobian by the solver's normalised coordinates ``u`` (``jac · dx/du``)."""
+        dxdu = np.array([f.dx_du(f.to_u(float(v))) for f, v in zip(self.free, self.x,
+                                                                     strict=True)])
+        return np.asarray(self.jac) * dxdu
+
     def values(self) -> dict[str, float]:
         """Key -> calibrated value, SI."""
         return {f.key: float(v) for f, v in zip(self.free, self.x, strict=True)}
@@ -554,8 +560,15 @@ def findings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     return out
 
 
-def intervals(jac: np.ndarray, residual: np.ndarray, tau: float,
-              level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _scaled_columns(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(jac / scale, scale)`` with unit-norm columns (a zero column keeps scale 1)."""
+    scale = np.linalg.norm(jac, axis=0)
+    scale[scale == 0.0] = 1.0
+    return jac / scale, scale
+
+
+def intervals(jac: np.ndarray, residual: np.ndarray, tau: float, level: float = 0.95,
+              se_min: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Standard errors, interval half-widths and correlations from the Jacobian at the optimum.
 
     Parameters
@@ -568,6 +581,8 @@ def intervals(jac: np.ndarray, residual: np.ndarray, tau: float,
         Integrated autocorrelation time (samples); the covariance is multiplied by it.
     level : float
         Confidence level.
+    se_min : ndarray, shape (k,), optional
+        A floor for the finite standard errors (the run jackknife's, :func:`run_jackknife`).
 
     Returns
     -------
@@ -577,10 +592,7 @@ def intervals(jac: np.ndarray, residual: np.ndarray, tau: float,
     if k == 0:
         return np.zeros(0), np.zeros(0), np.zeros((0, 0))
     s2 = float(np.dot(residual, residual)) / max(m - k, 1)
-    # scale columns for conditioning
-    scale = np.linalg.norm(jac, axis=0)
-    scale[scale == 0.0] = 1.0
-    js = jac / scale
+    js, scale = _scaled_columns(jac)  # for conditioning
     h = js.T @ js
     lam, v = np.linalg.eigh(h)
     lam_max = float(np.max(lam)) if lam.size else 0.0
@@ -592,6 +604,8 @@ def intervals(jac: np.ndarray, residual: np.ndarray, tau: float,
     with np.errstate(invalid="ignore"):
         se = np.sqrt(np.abs(np.diag(cov)))
         corr = cov / np.outer(se, se)
+    if se_min is not None:
+        se = np.where(np.isfinite(se), np.maximum(se, se_min), se)
     dof = max(m / max(tau, 1.0) - k, 1.0)
     half = se * float(stats.t.ppf(0.5 + level / 2.0, dof))
     return se, half, corr
@@ -600,14 +614,8 @@ def intervals(jac: np.ndarray, residual: np.ndarray, tau: float,
 def run_jackknife(jac: np.ndarray, residual: np.ndarray, run: np.ndarray) -> np.ndarray:
     """Delete-one-run jackknife standard errors from the Jacobian at the joint optimum.
 
-    Parameters
-    ----------
-    jac : ndarray, shape (m, k)
-        Jacobian of the weighted residual by the physical parameters.
-    residual : ndarray, shape (m,)
-        Weighted residual at the optimum.
-    run : ndarray of int, shape (m,)
-        Run index of each residual element.
+    ``jac`` and ``residual`` as for :func:`intervals`; ``run`` the run index of each residual
+    element.
 
     Returns
     -------
@@ -620,9 +628,7 @@ def run_jackknife(jac: np.ndarray, residual: np.ndarray, run: np.ndarray) -> np.
     runs = np.unique(run)
     if runs.size < 2 or k == 0:
         return np.zeros(k)
-    scale = np.linalg.norm(jac, axis=0)
-    scale[scale == 0.0] = 1.0
-    js = jac / scale
+    js, scale = _scaled_columns(jac)
     steps = []
     for j in runs:
         keep = run != j
@@ -672,22 +678,24 @@ def pattern_search(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, f0: 
     return u, f
 
 
-def fd_jacobian(obj: Objective, u: np.ndarray, step: float) -> np.ndarray:
+def fd_jacobian(obj: Objective, u: np.ndarray, step: float,
+                columns: Sequence[int] | None = None) -> np.ndarray:
     """Forward-difference Jacobian of ``obj.residual_u`` with an *absolute* step in ``u``.
 
     ``step`` is a fraction of each parameter's range (scipy's ``diff_step`` is relative to
     ``|u|`` and shrinks to nothing near a bound); the step goes backwards where a forward one
-    would leave the box.
+    would leave the box. ``columns``: only these parameters' columns (default: all), in order.
     """
     u = np.asarray(u, dtype=float)
     x = [f.to_x(float(v)) for f, v in zip(obj.free, u, strict=True)]
     r0 = obj.residual(x)  # cached: the solver has just evaluated it
-    jac = np.empty((r0.size, u.size))
-    for i in range(u.size):
+    cols = list(range(u.size)) if columns is None else list(columns)
+    jac = np.empty((r0.size, len(cols)))
+    for j, i in enumerate(cols):
         h = step if u[i] + step <= 1.0 else -step
         v = u.copy()
         v[i] += h
-        jac[:, i] = (obj.residual_u(v) - r0) / (v[i] - u[i])
+        jac[:, j] = (obj.residual_u(v) - r0) / (v[i] - u[i])
     return jac
 
 
@@ -808,14 +816,9 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
     dxdu = np.array([f.dx_du(float(v)) for f, v in zip(fps, u, strict=True)])
     jac = jac_u / dxdu
     tau = obj.tau(x)
-    se, half, corr = intervals(jac, res, tau)
     layout = getattr(obj, "layout", None)  # an objective of one series has no run layout
-    se_jack = (run_jackknife(jac, res, layout.run) if layout is not None
-               else np.zeros(len(fps)))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        widen = np.where(np.isfinite(se) & (se_jack > se), se_jack / np.where(se > 0, se, 1.0),
-                         1.0)
-    se, half = se * widen, half * widen
+    se_jack = run_jackknife(jac, res, layout.run) if layout is not None else None
+    se, half, corr = intervals(jac, res, tau, se_min=se_jack)
     ci = np.column_stack([x - half, x + half])
     out = CalibrationResult(
         params=obj.params_at(x), free=fps, x=_ro(x), x0=_ro(x0), stderr=_ro(se), ci95=_ro(ci),

@@ -58,6 +58,7 @@ from hmt_mj.diagnosis.calibrate import (
     FreeParameter,
     Objective,
     calibrate,
+    fd_jacobian,
     findings,
     free_parameter,
     informative_channels,
@@ -182,8 +183,11 @@ def _heldout(obj: Objective, cal: CalibrationResult, folds: np.ndarray) -> list[
     return out
 
 
-def _fit_model(name: str | None) -> dict[str, Any]:
-    """Fit one model (``None``: the baseline) and cross-validate it; plain-data result."""
+def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None) -> dict[str, Any]:
+    """Fit one model (``None``: the baseline) and cross-validate it; plain-data result.
+
+    ``x_screen``: the screen's step for candidate ``name`` (key -> value), a third start.
+    """
     ctx = _CTX
     t0 = time.perf_counter()
     base: Params = ctx["base"]
@@ -209,9 +213,8 @@ def _fit_model(name: str | None) -> dict[str, Any]:
             x_nom = {f.key: f.start for f in ctx["declared"]}
             starts = [np.array([f.start for f in free]),
                       np.array([x_nom.get(f.key, f.start) for f in free])]
-            x_scr = ctx.get("screen_x", {}).get(name)
-            if x_scr is not None:
-                starts.append(np.array([x_scr.get(f.key, f.start) for f in free]))
+            if x_screen is not None:
+                starts.append(np.array([x_screen.get(f.key, f.start) for f in free]))
             costs = [float(r @ r) for r in (obj.residual(x) for x in starts)]
             best = int(np.argmin(costs))
             if best:
@@ -228,9 +231,7 @@ def _fit_model(name: str | None) -> dict[str, Any]:
                         diff_step=ctx["diff_step"], search_evals=ctx["search_evals"],
                         search_keys=keys)
         if name is None:  # the screen linearises around the baseline optimum
-            dxdu = np.array([f.dx_du(f.to_u(float(v))) for f, v in zip(cal.free, cal.x,
-                                                                     strict=True)])
-            ctx["base_jac_u"] = np.asarray(cal.jac) * dxdu
+            ctx["base_jac_u"] = cal.jac_u()
             ctx["base_cost"] = cal.cost
         folds = _folds(obj, ctx["block_s"])
         held = _heldout(obj, cal, folds)
@@ -276,15 +277,8 @@ def _screen(name: str) -> dict[str, Any]:
                         enable=(name,))
         u0 = np.array([f.to_u(f.start) for f in free])
         r0 = obj.residual_u(u0)
-        # the effect's columns by forward differences (as fd_jacobian steps them); the
-        # declared ones from the baseline
-        step = ctx["diff_step"]
-        j_own = np.empty((r0.size, len(own)))
-        for i in range(len(declared), len(free)):
-            h = step if u0[i] + step <= 1.0 else -step
-            v = u0.copy()
-            v[i] += h
-            j_own[:, i - len(declared)] = (obj.residual_u(v) - r0) / h
+        # the effect's columns by forward differences; the declared ones from the baseline
+        j_own = fd_jacobian(obj, u0, ctx["diff_step"], columns=range(len(declared), len(free)))
         jac = np.hstack([ctx["base_jac_u"], j_own])
         s_base = float(ctx["base_cost"])
         # chord steps: the Jacobian is kept, the residual re-evaluated (one replay each)
@@ -521,6 +515,16 @@ def _candidate(d: Mapping[str, Any], name: str, base: Mapping[str, Any] | None,
                      message=d.get("message", ""))
 
 
+def _rank_key(c: Candidate) -> tuple[bool, float, float]:
+    """Sort key: fitted candidates by held-out gain (ties by BIC), then the screened out.
+
+    The candidates the screen kept from the full fit follow, by their screen's gain.
+    """
+    if c.fitted:
+        return (False, -c.gain_cv, c.bic)
+    return (True, -c.screen.get("gain", -math.inf), 0.0)
+
+
 def _rule(c: Candidate) -> list[str]:
     why = []
     if not c.fitted:
@@ -654,15 +658,11 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
                 f"{100 * sc['checked']:.1f} % ({'fit' if sc['passed'] else 'not fitted'}, "
                 f"{sc['n_sims']} replays, {sc['wall_s']:.1f} s)")
         to_fit = [sc["name"] for sc in screens if sc["passed"]]
-        _CTX["screen_x"] = {sc["name"]: sc["x"] for sc in screens
-                            if sc["passed"] and sc.get("x")}
-        if pool is not None and to_fit:  # the workers were forked before screen_x was set
-            pool.shutdown()
-            pool = _pool(min(workers, len(to_fit)))
+        x_scr = [sc.get("x") for sc in screens if sc["passed"]]
         if pool is None:
-            raw_fit = [_fit_model(c) for c in to_fit]
+            raw_fit = [_fit_model(c, x) for c, x in zip(to_fit, x_scr, strict=True)]
         else:
-            raw_fit = list(pool.map(_fit_model, to_fit))
+            raw_fit = list(pool.map(_fit_model, to_fit, x_scr))
     finally:
         if pool is not None:
             pool.shutdown()
@@ -687,8 +687,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
         if c.fitted:
             say(f"candidate {c.name}: gain_cv {100 * c.gain_cv:.1f} %, ΔBIC {c.delta_bic:+.1f}, "
                 f"own channels {100 * c.output_gain:.1f} % ({c.wall_s:.1f} s)")
-    scored.sort(key=lambda c: (not c.fitted, -c.gain_cv if c.fitted else -c.screen.get(
-        'gain', -math.inf), c.bic if c.fitted else 0.0))
+    scored.sort(key=_rank_key)
     accepted = None
     ranked = []
     for i, c in enumerate(scored):

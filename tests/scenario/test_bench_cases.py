@@ -10,6 +10,7 @@ declared set, default settings), and the tests below share that result (issue 11
 
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
@@ -51,18 +52,13 @@ def deviations(index_md: Path, case: str) -> dict[str, float]:
     raise KeyError(case)
 
 
-_DIAGNOSED: dict[str, object] = {}
-
-
 @pytest.fixture(scope="module")
 def diagnosed(bench_cases_dir: Path):
     """``diagnosed(case)``: the diagnosis of the case's three sub-shift runs (cached)."""
 
+    @functools.cache
     def get(case: str):
-        if case not in _DIAGNOSED:
-            runs = [load_run(bench_cases_dir / case / f"{n}.json") for n in RUNS]
-            _DIAGNOSED[case] = diagnose(runs)
-        return _DIAGNOSED[case]
+        return diagnose([load_run(bench_cases_dir / case / f"{n}.json") for n in RUNS])
 
     return get
 

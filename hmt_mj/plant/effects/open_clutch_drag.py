@@ -12,10 +12,9 @@ packs, ratio ±1 for FOR and REV),
 
 the same coefficient for each of the range packs CL1–CL4: PHYSICS.md §5 item 10 estimates
 4.5/13.6/27 N·m at 500/1500/3000 r/min of slip (c = 0.086, 0.087, 0.086 N·m·s/rad: linear),
-and the independent
-bench declares its drag in the same form, N·m at 1000 r/min of slip, both referred to the
-sub-shift output (shared/bench-cases/INDEX.md). The tendon damping of every range pack is
-``c``. The direction packs FOR and REV are not part of this effect (they sit after the
+and the independent bench declares its drag in the same form, N·m at 1000 r/min of slip, both
+referred to the sub-shift output (shared/bench-cases/INDEX.md). The tendon damping of every
+range pack is ``c``. The direction packs FOR and REV are not part of this effect (they sit after the
 sub-shift output; their drag belongs to the declared direction-gear losses): on the
 independent bench's clutch-drag runs, an REV pack dragging at its 2·ω_out of slip would add
 2.6 N·m of input torque the runs do not show.
@@ -25,8 +24,9 @@ times the CL3 pack's for the CL2 pack. The packs are not identical, their films 
 the shaft speed and cooling, and that law fitted the independent bench's drag with the
 coefficient at the bottom of its range, so the output-referred law is used.)
 
-Each plant period the damping of every *open* range pack (not clamped: before its kissing point or
-after its piston retracted) is ``c`` and that of a clamped pack 0 (its friction takes over).
+Each plant period the damping of every *open* range pack (not clamped: before its kissing
+point or after its piston retracted) is ``c`` and that of a clamped pack 0 (its friction takes
+over).
 ``implicitfast`` integrates tendon damping implicitly: cheap and unconditionally stable.
 
 Residual signature
@@ -53,7 +53,7 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 from hmt_mj.params import OpenClutchDragParams
-from hmt_mj.physics.topology import CLUTCHES
+from hmt_mj.physics.topology import CLUTCHES, RANGE_CLUTCHES
 from hmt_mj.plant.effects import Effect, register
 
 
@@ -70,7 +70,7 @@ class OpenClutchDrag(Effect):
         c = self.p.drag_nm_s_rad
         self._tid = list(plant.ids.clutch_tendon)
         # the range packs CL1-CL4 (the sub-shift's); FOR and REV are not part of this effect
-        self.b = [c if n.startswith("CL") else 0.0 for n in CLUTCHES]
+        self.b = [c if n in RANGE_CLUTCHES else 0.0 for n in CLUTCHES]
         self._damp = plant.model.tendon_damping
         self._open: list[bool | None] = [None] * len(self._tid)
         self._clamped: list[bool] | None = None  # hyd.clamped at the last update
