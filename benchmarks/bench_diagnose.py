@@ -44,7 +44,7 @@ def bench(paths: list[str], workers: int) -> bool:
         print(f"  {c.name:22s} screen {100 * sc.get('gain', float('nan')):7.1f} % "
               f"({sc.get('n_sims', 0):2d} replays) | {fit}")
     print(f"  replays per stage: {d.replays} (total {sum(d.replays.values())})")
-    print(f"accepted: {d.accepted}")
+    print(f"accepted, in order: {', '.join(d.accepted) or 'none'}; replays {d.replays}")
     target = TARGET_S.get(len(runs), 40.0 * len(runs))
     ok = wall <= target
     print(f"wall time {wall:.1f} s (target {target:.0f} s): {'OK' if ok else 'MISSED'}")

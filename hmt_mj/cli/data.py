@@ -123,12 +123,21 @@ def cmd_diagnose(args: Any) -> int:
         return 0
     for f in d.findings:
         print(f"finding: {f}")
-    print_kv({"accepted": d.accepted, "wall_s": d.wall_s, "workers": d.workers}, "diagnosis")
-    print_table([{"rank": i + 1, "effect": c.name, "gain_cv": c.gain_cv,
-                  "delta_bic": c.delta_bic, "own_gain": c.output_gain, "accepted": c.accepted,
-                  "params": ", ".join(f"{q['key'].split('.')[-1]}={q['value']:.4g}"
-                                      for q in c.parameters if q["key"].startswith("effects."))}
-                 for i, c in enumerate(d.ranking)], title="candidates")
+    print_kv({"accepted": ", ".join(d.accepted) or "none", "wall_s": d.wall_s,
+              "workers": d.workers}, "diagnosis")
+    for st in d.steps:
+        if not st.ranking:
+            continue
+        print_table([{"rank": i + 1, "effect": c.name, "gain_cv": c.gain_cv,
+                      "delta_bic": c.delta_bic, "own_gain": c.output_gain, "cond": c.cond,
+                      "inclusion": c.inclusion, "accepted": c.accepted,
+                      "params": ", ".join(f"{q['key'].split('.')[-1]}={q['value']:.4g}"
+                                          for q in c.parameters
+                                          if q["key"].startswith(f"effects.{c.name}."))}
+                     for i, c in enumerate(st.ranking)],
+                    title=f"step {st.index + 1}: candidates against {st.baseline.name}")
+    for m in d.masked:
+        print(f"masking: {m['name']} dropped: {'; '.join(m['reasons'])}")
     print_table(d.channel_table(), title="channels")
     print(d.summary)
     for k, v in paths.items():

@@ -52,7 +52,8 @@ from typing import Any
 
 import numpy as np
 
-from hmt_mj.analysis.residual import ChannelResidual, analyse
+from hmt_mj.analysis.orders import SHAFTS, find_order_lines_runs
+from hmt_mj.analysis.residual import ChannelResidual, analyse, decimate, ljung_box
 from hmt_mj.diagnosis.calibrate import (
     CalibrationResult,
     FreeParameter,
@@ -73,13 +74,19 @@ from hmt_mj.units import display_unit
 
 __all__ = [
     "DECLARED",
+    "MAX_EFFECTS",
+    "RESAMPLES",
     "RULE",
     "SCREEN_MIN_GAIN",
     "Candidate",
     "Diagnosis",
+    "Step",
     "candidate_parameters",
+    "condition_number",
     "diagnose",
     "fit_channels",
+    "inclusion_frequency",
+    "residual_lines",
 ]
 
 DECLARED: tuple[str, ...] = ("clutch.mu", "clutch.fill_time_s", "clutch.a_dis_s",
@@ -96,8 +103,18 @@ and traded against the efficiencies, and freeing them moved μ from +2 % to +4 %
 value."""
 
 RULE: Mapping[str, float] = {"min_gain_cv": 0.05, "max_delta_bic": -10.0,
-                             "min_output_gain": 0.20}
-"""Acceptance thresholds: held-out gain, BIC difference to the baseline, own-channel gain."""
+                             "min_output_gain": 0.20, "min_inclusion": 0.80, "max_cond": 1e4}
+"""Acceptance thresholds: held-out gain, BIC difference to the baseline, own-channel gain,
+share of the time-block resamples that select it (:func:`inclusion_frequency`), condition
+number of the fit (:func:`condition_number`; at 1e4 a relative residual perturbation of 1e-3
+can move the parameters by 10 % along the worst direction). An effect parameter at a bound or
+with an infinite interval also fails it."""
+
+MAX_EFFECTS = 3
+"""Forward selection stops after this many accepted effects."""
+
+RESAMPLES = 200
+"""Time-block bootstrap resamples of the stability check."""
 
 MAX_EFFECT_PARAMS = 3
 """At most this many parameters of an effect are fitted."""
@@ -156,9 +173,23 @@ def _folds(obj: Objective, block_s: float) -> np.ndarray:
     return (np.floor((t - starts) / block_s).astype(int) % 2)
 
 
-def _heldout(obj: Objective, cal: CalibrationResult, folds: np.ndarray) -> list[float]:
-    """Held-out cost of each fold at the one-step training-fold parameters."""
+def _blocks(obj: Objective, block_s: float) -> np.ndarray:
+    """Index of each residual element's time block (``block_s`` long, counted per run)."""
+    t = obj.layout.t_s
+    starts = np.array([float(r.time_s[0]) for r in obj.runs])[obj.layout.run]
+    key = obj.layout.run.astype(np.int64) * 1_000_000 + np.floor((t - starts) / block_s)
+    return np.unique(key.astype(np.int64), return_inverse=True)[1].ravel()
+
+
+def _heldout(obj: Objective, cal: CalibrationResult,
+             folds: np.ndarray) -> tuple[list[float], np.ndarray]:
+    """Held-out cost of each fold at the one-step training-fold parameters.
+
+    Also returns every element's held-out squared residual (each element is held out in
+    exactly one fold), which the stability check resamples.
+    """
     out = []
+    h = np.full(folds.size, np.inf)
     lo = np.array([f.lo for f in cal.free])
     hi = np.array([f.hi for f in cal.free])
     for f in (0, 1):
@@ -179,19 +210,59 @@ def _heldout(obj: Objective, cal: CalibrationResult, folds: np.ndarray) -> list[
         except SimulationError:
             out.append(math.inf)
             continue
-        out.append(float(np.sum(res[folds == f] ** 2)))
-    return out
+        h[folds == f] = res[folds == f] ** 2
+        out.append(float(np.sum(h[folds == f])))
+    return out, h
 
 
-def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None) -> dict[str, Any]:
+def condition_number(jac: np.ndarray) -> float:
+    """Condition number of the column-normalised Jacobian (1 for orthogonal columns).
+
+    Each column is scaled to unit norm first, so that the number measures how nearly the
+    parameters' effects on the residual are linearly dependent, not their units. ``inf`` for
+    a zero or rank-deficient column set.
+    """
+    if jac.ndim != 2 or jac.shape[1] == 0:
+        return 1.0
+    norms = np.linalg.norm(jac, axis=0)
+    if np.any(norms == 0.0):
+        return math.inf
+    sv = np.linalg.svd(jac / norms, compute_uv=False)
+    return float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+
+
+def _model(effects: Sequence[str]) -> tuple[Params, list[FreeParameter]]:
+    """The baseline of a forward-selection step: the declared parameters and ``effects``.
+
+    The effects are switched on at their current values (``_CTX["values"]``) and their key
+    parameters (:func:`candidate_parameters`) join the declared ones as free parameters, every
+    one starting at its current value.
+    """
+    ctx = _CTX
+    vals = ctx["values"]
+    free = [dataclasses.replace(f, start=vals[f.key]) for f in ctx["declared0"]]
+    for e in effects:
+        free += [dataclasses.replace(f, start=vals.get(f.key, f.start))
+                 for f in candidate_parameters(e, ctx["p0"])]
+    base = set_values(ctx["p0"], {f.key: f.start for f in free}, enable=tuple(effects))
+    return base, free
+
+
+def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
+               effects: Sequence[str] | None = None) -> dict[str, Any]:
     """Fit one model (``None``: the baseline) and cross-validate it; plain-data result.
 
     ``x_screen``: the screen's step for candidate ``name`` (key -> value), a third start.
+    ``effects``: the baseline's effects (default: the ones accepted so far); the masking check
+    refits the final set without one of them.
     """
     ctx = _CTX
     t0 = time.perf_counter()
-    base: Params = ctx["base"]
-    declared: list[FreeParameter] = list(ctx["declared"])
+    if effects is None:
+        base: Params = ctx["base"]
+        declared: list[FreeParameter] = list(ctx["declared"])
+    else:
+        base, declared = _model(effects)
     enable: tuple[str, ...] = ()
     if name is not None:
         base = set_values(base, ctx["x_base"], enable=(name,))
@@ -234,7 +305,11 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None) ->
             ctx["base_jac_u"] = cal.jac_u()
             ctx["base_cost"] = cal.cost
         folds = _folds(obj, ctx["block_s"])
-        held = _heldout(obj, cal, folds)
+        held, h_el = _heldout(obj, cal, folds)
+        blk = _blocks(obj, ctx["block_s"])
+        nb, nch = int(blk.max()) + 1, len(obj.layout.channel)
+        fit_blocks = np.bincount(blk * nch + obj.layout.chan, weights=cal.residual ** 2,
+                                 minlength=nb * nch).reshape(nb, nch)
         results = obj.simulate(cal.x)
         errors = [[e.to_dict() for e in compare(r, res)]
                   for r, res in zip(obj.runs, results, strict=True)]
@@ -243,7 +318,14 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None) ->
                    units=[f.unit for f in cal.free], bounds=[[f.lo, f.hi] for f in cal.free],
                    cost=cal.cost, cost0=cal.cost0, m=cal.n_residuals, tau=cal.tau,
                    status=cal.status.value, message=cal.message, heldout=held,
-                   errors=errors, n_sims=obj.n_sims, trace=list(cal.cost_trace))
+                   errors=errors, n_sims=obj.n_sims, trace=list(cal.cost_trace),
+                   cond=condition_number(cal.jac_u()),
+                   held_blocks=np.bincount(blk, weights=h_el, minlength=nb),
+                   fit_blocks=fit_blocks, block_run=np.bincount(
+                       blk, weights=obj.layout.run, minlength=nb) / np.maximum(
+                       np.bincount(blk, minlength=nb), 1),
+                   block_channels=list(obj.layout.channel),
+                   effects=list(effects) if effects is not None else list(ctx["effects"]))
     except (SimulationError, InputError, ValueError, np.linalg.LinAlgError) as exc:
         out["message"] = f"{type(exc).__name__}: {exc}"
     out["wall_s"] = time.perf_counter() - t0
@@ -348,6 +430,14 @@ class Candidate:
         ``gain`` (the larger), ``passed``, ``n_sims``, ``wall_s``.
     fitted : bool
         False for a candidate the screen kept from the full fit (its scores are NaN).
+    cond : float
+        Condition number of the fit's column-normalised Jacobian (:func:`condition_number`).
+    inclusion : float
+        Share of the time-block resamples in which this candidate is the best and passes the
+        rule (:func:`inclusion_frequency`); NaN where not examined (only a round's best
+        candidate that passes the rest of the rule is).
+    step : int
+        The forward-selection round (0: against the declared-only baseline).
     """
 
     name: str
@@ -369,6 +459,9 @@ class Candidate:
     message: str = ""
     screen: dict[str, Any] = field(default_factory=dict)
     fitted: bool = True
+    cond: float = math.nan
+    inclusion: float = math.nan
+    step: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (per-channel errors included)."""
@@ -378,7 +471,51 @@ class Candidate:
                 "outputs": list(self.outputs), "accepted": self.accepted,
                 "reasons": self.reasons, "ok": self.ok, "message": self.message,
                 "n_sims": self.n_sims, "wall_s": self.wall_s, "fitted": self.fitted,
+                "cond": self.cond, "inclusion": self.inclusion, "step": self.step,
                 "screen": {k: v for k, v in self.screen.items() if k != "x"}}
+
+
+@dataclass(frozen=True, kw_only=True)
+class Step:
+    """One step of the forward selection.
+
+    Attributes
+    ----------
+    index : int
+        0 for the declared-only baseline, k after k accepted effects.
+    effects : tuple of str
+        The effects in this step's baseline, in the order accepted.
+    baseline : Candidate
+        This step's baseline fit (the declared parameters and ``effects``).
+    ranking : tuple of Candidate
+        The remaining candidates ranked against it (empty after the last accepted effect when
+        the selection stopped at :data:`MAX_EFFECTS` or ran out of candidates).
+    accepted : str or None
+        The effect accepted in this step.
+    """
+
+    index: int
+    effects: tuple[str, ...]
+    baseline: Candidate
+    ranking: tuple[Candidate, ...]
+    accepted: str | None
+
+    def channel_rms(self, runs: Sequence[str]) -> list[dict[str, Any]]:
+        """Per run and channel: the RMS error of this step's baseline (display units)."""
+        rows = []
+        for k, name in enumerate(runs):
+            for e in self.baseline.errors[k]:
+                f, u = display_unit(e["channel"])
+                rows.append({"run": name, "channel": e["channel"], "unit": u,
+                             "rms": e["rms"] * f})
+        return rows
+
+    def to_dict(self, runs: Sequence[str]) -> dict[str, Any]:
+        """JSON-ready: the step's model, its channel errors and the ranking against it."""
+        return {"index": self.index, "label": self.baseline.name,
+                "effects": list(self.effects), "accepted": self.accepted,
+                "baseline": self.baseline.to_dict(), "channels": self.channel_rms(runs),
+                "ranking": [c.to_dict() for c in self.ranking]}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -389,14 +526,21 @@ class Diagnosis:
     ----------
     runs : tuple of str
         Run names.
-    accepted : str or None
-        The accepted effect, or None.
+    accepted : tuple of str
+        The accepted effects, in the order the forward selection found them (empty: none);
+        the masking check's drops are not in it.
+    steps : tuple of Step
+        Every forward-selection step: its baseline (declared-only first, then with each
+        accepted effect added), its channel errors and its ranking.
+    masked : tuple of dict
+        Effects accepted in a step but dropped by the masking check (``name``, ``reasons``,
+        ``gain_cv``, ``delta_bic``, ``without``: the set that explains the data without it).
     ranking : tuple of Candidate
-        Candidates, best first.
+        The first step's candidates (against the declared-only baseline), best first.
     baseline : Candidate
         The declared-only calibration (name ``"(declared only)"``).
     params_after : Params
-        The calibrated parameters (with the accepted effect switched on).
+        The calibrated parameters (with the accepted effects switched on).
     before, after : list of list of ChannelError
         Per run, the nominal model's and the final model's channel errors.
     residual_before, residual_after : list of dict
@@ -410,7 +554,7 @@ class Diagnosis:
     """
 
     runs: tuple[str, ...]
-    accepted: str | None
+    accepted: tuple[str, ...]
     ranking: tuple[Candidate, ...]
     baseline: Candidate
     params_after: Params
@@ -427,7 +571,13 @@ class Diagnosis:
     workers: int = 1
     replays: dict[str, int] = field(default_factory=dict)
     """Replays of single runs spent per stage: ``nominal``, ``baseline``, ``screen``, ``fit``
-    (the full candidate fits), ``final``."""
+    (the full candidate fits), ``refit`` (each new baseline after an accepted effect),
+    ``masking``, ``final``; summed over the steps."""
+    steps: tuple[Step, ...] = ()
+    masked: tuple[dict[str, Any], ...] = ()
+    lines: tuple[dict[str, Any], ...] = ()
+    """Spectral lines left in the final residual (:func:`residual_lines`): what the library
+    does not hold, named by shaft and order."""
     findings: tuple[str, ...] = ()
     """What the declared-parameter baseline says about the declared physics: every declared
     parameter that ended at a bound or whose interval is infinite
@@ -458,8 +608,11 @@ class Diagnosis:
                     "run": name, "channel": c,
                     "ljung_box_p_before": self.residual_before[k][c].ljung_box.p[0],
                     "ljung_box_p_after": self.residual_after[k][c].ljung_box.p[0]})
-        return {"accepted": self.accepted, "summary": self.summary, "runs": list(self.runs),
-                "findings": list(self.findings),
+        return {"accepted": list(self.accepted), "summary": self.summary,
+                "runs": list(self.runs), "findings": list(self.findings),
+                "steps": [st.to_dict(self.runs) for st in self.steps],
+                "masked": [dict(m) for m in self.masked],
+                "lines": [dict(x) for x in self.lines],
                 "rule": dict(RULE),
                 "baseline": self.baseline.to_dict(),
                 "ranking": [c.to_dict() for c in self.ranking],
@@ -512,7 +665,7 @@ def _candidate(d: Mapping[str, Any], name: str, base: Mapping[str, Any] | None,
     return Candidate(name=name, parameters=params, cost=d["cost"], heldout=held, gain_cv=gain,
                      aic=aic, bic=bic, delta_bic=dbic, output_gain=og, outputs=outputs,
                      errors=d["errors"], n_sims=d["n_sims"], wall_s=d["wall_s"],
-                     message=d.get("message", ""))
+                     message=d.get("message", ""), cond=float(d.get("cond", math.nan)))
 
 
 def _rank_key(c: Candidate) -> tuple[bool, float, float]:
@@ -526,6 +679,7 @@ def _rank_key(c: Candidate) -> tuple[bool, float, float]:
 
 
 def _rule(c: Candidate) -> list[str]:
+    """Why ``c`` fails the decision rule (empty: it passes); stability is checked after."""
     why = []
     if not c.fitted:
         return [c.message]
@@ -538,7 +692,78 @@ def _rule(c: Candidate) -> list[str]:
     if c.output_gain < RULE["min_output_gain"]:
         why.append(f"its own channels ({', '.join(c.outputs) or 'none declared'}) improve by "
                    f"{100 * c.output_gain:.1f} % < {100 * RULE['min_output_gain']:.0f} %")
+    own = [{"parameter": q["key"], "value": q["value"], "unit": q["unit"],
+            "lo": q["bounds"][0], "hi": q["bounds"][1], "stderr": q["stderr"],
+            "ci95_lo": q["ci95"][0], "ci95_hi": q["ci95"][1]}
+           for q in c.parameters if q["key"].startswith(f"effects.{c.name}.")]
+    for f in findings(own):
+        why.append(f.replace("the declared physics cannot fit these runs: ", ""))
+    if not c.cond <= RULE["max_cond"]:
+        why.append(f"ill-conditioned fit: condition number {c.cond:.3g} > "
+                   f"{RULE['max_cond']:.0e}")
     return why
+
+
+def inclusion_frequency(chosen: str, fitted: Mapping[str, Mapping[str, Any]],
+                        base: Mapping[str, Any], outputs: Mapping[str, Sequence[str]],
+                        m_eff: float, *, resamples: int = 200, seed: int = 0) -> float:
+    """Share of time-block bootstrap resamples in which ``chosen`` is selected.
+
+    The runs' 0.1 s cross-validation blocks are drawn with replacement, within each run (a
+    run keeps its number of blocks). In each resample the statistics of the rule are
+    recomputed from the per-block sums every fit already holds — held-out error, weighted
+    in-sample cost (for ΔBIC) and the own-channel cost — for the baseline and every fitted
+    candidate; ``chosen`` is selected if it has the largest held-out gain and passes
+    :data:`RULE`. The fits are not repeated per resample (their parameter uncertainty is in the
+    intervals): this measures whether the *selection* rests on the whole record or on a few
+    blocks of it.
+
+    Parameters
+    ----------
+    chosen : str
+        The candidate examined.
+    fitted : mapping
+        Name -> plain-data fit result (``held_blocks``, ``fit_blocks``, ``keys``) of every
+        candidate fitted in the step.
+    base : mapping
+        The step's baseline fit result.
+    outputs : mapping
+        Name -> the candidate's own output channels.
+    m_eff : float
+        Effective number of independent samples (the BIC's).
+    """
+    rng = np.random.default_rng(seed)
+    runs = np.asarray(base["block_run"]).round().astype(int)
+    idx = np.concatenate([rng.choice(np.flatnonzero(runs == k), size=(resamples,
+                                                                       int(np.sum(runs == k))))
+                          for k in np.unique(runs)], axis=1)
+    chans = list(base["block_channels"])
+    hb = np.asarray(base["held_blocks"])[idx].sum(axis=1)
+    fb_all = np.asarray(base["fit_blocks"])
+    sb = fb_all.sum(axis=1)[idx].sum(axis=1)
+    names_ = [n for n, d in fitted.items() if d.get("ok")]
+    if chosen not in names_:
+        return 0.0
+    gains, passes = [], []
+    for n in names_:
+        d = fitted[n]
+        g = 1.0 - np.asarray(d["held_blocks"])[idx].sum(axis=1) / hb
+        fc = np.asarray(d["fit_blocks"])
+        dk = len(d["keys"]) - len(base["keys"])
+        dbic = m_eff * np.log(fc.sum(axis=1)[idx].sum(axis=1) / sb) + dk * math.log(m_eff)
+        own = [chans.index(c) for c in outputs.get(n, ()) if c in chans]
+        if own:
+            og = 1.0 - (fc[:, own].sum(axis=1)[idx].sum(axis=1)
+                        / np.maximum(fb_all[:, own].sum(axis=1)[idx].sum(axis=1), 1e-300))
+        else:
+            og = np.zeros(resamples)
+        gains.append(g)
+        passes.append((g >= RULE["min_gain_cv"]) & (dbic <= RULE["max_delta_bic"])
+                      & (og >= RULE["min_output_gain"]))
+    gains_a = np.nan_to_num(np.array(gains), nan=-np.inf)
+    best = np.argmax(gains_a, axis=0)
+    i = names_.index(chosen)
+    return float(np.mean((best == i) & passes[i]))
 
 
 def fit_channels(runs: Sequence[MeasuredRun],
@@ -627,8 +852,10 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     probe_sims = probe.n_sims
     say(f"nominal replay done ({len(runs_l)} run(s), channels {', '.join(chans)})")
     _CTX.clear()
-    _CTX.update(runs=runs_l, base=p0, declared=declared_fp, channels=chans, sigma=sigma,
-                max_nfev=max_nfev, diff_step=diff_step, block_s=block_s)
+    _CTX.update(runs=runs_l, p0=p0, declared0=declared_fp, channels=chans, sigma=sigma,
+                max_nfev=max_nfev, diff_step=diff_step, block_s=block_s, workers=workers,
+                values={f.key: f.start for f in declared_fp}, effects=())
+    _set_model(())
     # 2. baseline (cheap: only the declared parameters; given 3× the evaluations so that
     # candidates are not credited with the baseline's unfinished convergence)
     _CTX.update(max_nfev=3 * max_nfev, search_evals=3 * search_evals)
@@ -637,15 +864,146 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     if not base_d.get("ok"):
         raise InputError(f"diagnose: the declared-parameter calibration failed: "
                          f"{base_d.get('message')}")
-    _CTX["x_base"] = dict(zip(base_d["keys"], base_d["x"], strict=True))
     say(f"baseline: cost {base_d['cost0']:.4g} -> {base_d['cost']:.4g} "
         f"({base_d['n_sims']} replays, {base_d['wall_s']:.1f} s)")
     base_findings = tuple(baseline_findings(base_d))
     for f in base_findings:
         say(f"baseline: finding: {f}")
     m_eff = base_d["m"] / max(base_d["tau"], 1.0)
-    # 3. screen, 4. full fits of the candidates that passed it
-    pool = _pool(min(workers, len(cands)))
+    outs_of = {c: tuple(o for o in effect_class(c).outputs if o in chans) for c in cands}
+    replays = {"nominal": len(runs_l) + probe_sims, "baseline": int(base_d.get("n_sims", 0)),
+               "screen": 0, "fit": 0, "refit": 0, "masking": 0, "final": len(runs_l)}
+    # 3.-7. forward selection: screen, fit, rank and decide against the current baseline;
+    # an accepted effect joins the baseline (its parameters refitted with the declared ones)
+    accepted: list[str] = []
+    steps: list[Step] = []
+    step_d = base_d
+    remaining = list(cands)
+    while True:
+        k = len(steps)
+        ranked, raw, screens = _select(remaining, step_d, m_eff, outs_of, k, say)
+        replays["screen"] += int(sum(sc["n_sims"] for sc in screens))
+        replays["fit"] += int(sum(d.get("n_sims", 0) for d in raw.values()))
+        best = ranked[0] if ranked and ranked[0].accepted else None
+        steps.append(Step(index=k, effects=tuple(accepted),
+                          baseline=_candidate(step_d, _label(accepted), None, m_eff, ()),
+                          ranking=tuple(ranked), accepted=best.name if best else None))
+        if best is None:
+            break
+        accepted.append(best.name)
+        remaining.remove(best.name)
+        say(f"step {k + 1}: accepted {best.name} (gain_cv {100 * best.gain_cv:.1f} %, "
+            f"selected in {100 * best.inclusion:.0f} % of the resamples)")
+        _CTX["values"].update(dict(zip(raw[best.name]["keys"], raw[best.name]["x"],
+                                       strict=True)))
+        # the new baseline: the accepted fit, polished once more with its Jacobian and
+        # cross-validated as a baseline (no compass search: it starts at the optimum)
+        _set_model(tuple(accepted))
+        _CTX.update(search_evals=0)
+        step_d = _fit_model(None)
+        _CTX.update(search_evals=search_evals)
+        replays["refit"] += int(step_d.get("n_sims", 0))
+        if not step_d.get("ok"):
+            raise SimulationError(f"diagnose: the refit with {_label(accepted)} failed: "
+                                  f"{step_d.get('message')}")
+        _CTX["values"].update(dict(zip(step_d["keys"], step_d["x"], strict=True)))
+        if len(accepted) >= MAX_EFFECTS or not remaining:
+            steps.append(Step(index=k + 1, effects=tuple(accepted),
+                              baseline=_candidate(step_d, _label(accepted), None, m_eff, ()),
+                              ranking=(), accepted=None))
+            break
+    # masking: with two or more accepted, each must still pass the rule against the others
+    masked: list[dict[str, Any]] = []
+    while len(accepted) >= 2:
+        drops = _masking(accepted, step_d, m_eff, outs_of, workers)
+        replays["masking"] += int(sum(m["n_sims"] for m in drops))
+        failing = [m for m in drops if m["reasons"]]
+        if not failing:
+            break
+        worst = min(failing, key=lambda m: m["gain_cv"])
+        say(f"masking: {worst['name']} dropped ({'; '.join(worst['reasons'])})")
+        masked.append({k_: v for k_, v in worst.items() if k_ not in ("fit",)})
+        accepted.remove(worst["name"])
+        step_d = worst["fit"]
+        _CTX["values"].update(dict(zip(step_d["keys"], step_d["x"], strict=True)))
+    # final model
+    p_after = set_values(p0, dict(zip(step_d["keys"], step_d["x"], strict=True)),
+                         enable=tuple(accepted))
+    after_res = [replay(r, p_after) for r in runs_l]
+    after = [compare(r, res) for r, res in zip(runs_l, after_res, strict=True)]
+    resid_after = [analyse(r, res, chans) for r, res in zip(runs_l, after_res, strict=True)]
+    ranking0 = steps[0].ranking
+    lines = residual_lines(runs_l, after_res)
+    summary = _summary(accepted, steps, masked, resid_after, runs_l, lines)
+    if base_findings:
+        summary = (f"Before any ranking: {'; '.join(base_findings)}. The ranking below is built "
+                   "on this declared-parameter baseline. " + summary)
+    _CTX.clear()
+    return Diagnosis(runs=tuple(r.name for r in runs_l), accepted=tuple(accepted),
+                     findings=base_findings, steps=tuple(steps), masked=tuple(masked),
+                     ranking=ranking0, baseline=steps[0].baseline, params_after=p_after,
+                     before=before, after=after, residual_before=resid_before,
+                     residual_after=resid_after, results_before=before_res,
+                     results_after=after_res, measured=runs_l, channels=tuple(chans),
+                     summary=summary, wall_s=time.perf_counter() - t_wall,
+                     workers=max(1, min(workers, len(cands))), replays=replays,
+                     lines=tuple(lines))
+
+
+def residual_lines(runs: Sequence[MeasuredRun], results: Sequence[Any]) -> list[dict[str, Any]]:
+    """Spectral lines locked to a shaft (or at a fixed frequency) left in the final residual.
+
+    Every output channel that every run carries (fitted or not: a ripple can sit in a channel
+    too quiet to be fitted) and whose residual is not white in some run (Ljung–Box on the
+    100 Hz block means, :func:`hmt_mj.analysis.residual.ljung_box`) is searched, the runs
+    together, for order lines (:func:`hmt_mj.analysis.orders.find_order_lines_runs`) with the
+    replayed speeds of the shafts of :data:`hmt_mj.analysis.orders.SHAFTS`. Returns one dict
+    per line: ``channel``, ``text`` (the engineer's sentence) and the line's fields.
+    """
+    out = []
+    for c in OUTPUT_CHANNELS:
+        if not all(r.has(c) for r in runs):
+            continue
+        series, white = [], True
+        for run, res in zip(runs, results, strict=True):
+            r = np.asarray(run[c], dtype=float) - np.asarray(res[c], dtype=float)
+            white = white and ljung_box(decimate(r, float(run.sample_rate_hz))).white
+            speeds = {name: np.asarray(res[sig], dtype=float)
+                      for name, sig in SHAFTS.items() if sig in res}
+            series.append((np.asarray(run.time_s, dtype=float), r, speeds))
+        if white:
+            continue
+        try:
+            found = find_order_lines_runs(series)
+        except InputError:
+            continue  # too short a run for an order analysis
+        for line in found:
+            out.append({"channel": c, "text": line.text(c), **line.to_dict()})
+    return out
+
+
+def _label(effects: Sequence[str]) -> str:
+    return "(declared only)" if not effects else "declared + " + " + ".join(effects)
+
+
+def _set_model(effects: tuple[str, ...]) -> None:
+    """Make ``effects`` (with the declared parameters) the baseline of the next step."""
+    base, free = _model(effects)
+    _CTX.update(effects=effects, base=base, declared=free)
+
+
+def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
+            outs_of: Mapping[str, tuple[str, ...]], step: int,
+            say: Callable[[str], None]) -> tuple[list[Candidate], dict[str, Any], list[dict]]:
+    """One forward-selection step against the baseline ``base_d``: screen, fit, rank, decide.
+
+    Returns the ranked candidates (the first one ``accepted`` if it passes the rule and the
+    stability check), the plain-data fits by name and the screens.
+    """
+    _CTX["x_base"] = dict(zip(base_d["keys"], base_d["x"], strict=True))
+    if not cands:
+        return [], {}, []
+    pool = _pool(min(_CTX.get("workers", 2), len(cands)))
     try:
         if pool is None:
             screens = [_screen(c) for c in cands]
@@ -653,10 +1011,11 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
             screens = list(pool.map(_screen, cands))
         for sc in screens:
             sc["passed"] = bool(sc["ok"] and sc["gain"] >= SCREEN_MIN_GAIN)
-            say(f"screen {sc['name']}: start {100 * sc.get('start_gain', math.nan):.1f} %, "
-                f"predicted {100 * sc['predicted']:.1f} %, checked "
-                f"{100 * sc['checked']:.1f} % ({'fit' if sc['passed'] else 'not fitted'}, "
-                f"{sc['n_sims']} replays, {sc['wall_s']:.1f} s)")
+            say(f"step {step + 1}: screen {sc['name']}: start "
+                f"{100 * sc.get('start_gain', math.nan):.1f} %, predicted "
+                f"{100 * sc['predicted']:.1f} %, checked {100 * sc['checked']:.1f} % "
+                f"({'fit' if sc['passed'] else 'not fitted'}, {sc['n_sims']} replays, "
+                f"{sc['wall_s']:.1f} s)")
         to_fit = [sc["name"] for sc in screens if sc["passed"]]
         x_scr = [sc.get("x") for sc in screens if sc["passed"]]
         if pool is None:
@@ -667,12 +1026,11 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
         if pool is not None:
             pool.shutdown()
     fitted = dict(zip(to_fit, raw_fit, strict=True))
-    baseline = _candidate(base_d, "(declared only)", None, m_eff, ())
     scored = []
     for c, sc in zip(cands, screens, strict=True):
-        outs = tuple(o for o in effect_class(c).outputs if o in chans)
+        outs = outs_of[c]
         if c in fitted:
-            cand = _candidate(fitted[c], c, base_d, m_eff, outs, sigma)
+            cand = _candidate(fitted[c], c, base_d, m_eff, outs, _CTX["sigma"])
         else:
             why = (sc.get("message") or "screen failed") if not sc["ok"] else (
                 f"screened out: the linearised fit predicts an in-sample gain of "
@@ -682,48 +1040,60 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
                              gain_cv=math.nan, aic=math.nan, bic=math.nan, delta_bic=math.nan,
                              output_gain=math.nan, outputs=outs, errors=[], ok=sc["ok"],
                              message=why, fitted=False)
-        scored.append(dataclasses.replace(cand, screen=sc))
+        scored.append(dataclasses.replace(cand, screen=sc, step=step))
     for c in scored:
         if c.fitted:
-            say(f"candidate {c.name}: gain_cv {100 * c.gain_cv:.1f} %, ΔBIC {c.delta_bic:+.1f}, "
-                f"own channels {100 * c.output_gain:.1f} % ({c.wall_s:.1f} s)")
+            say(f"step {step + 1}: candidate {c.name}: gain_cv {100 * c.gain_cv:.1f} %, "
+                f"ΔBIC {c.delta_bic:+.1f}, own channels {100 * c.output_gain:.1f} %, cond "
+                f"{c.cond:.3g} ({c.wall_s:.1f} s)")
     scored.sort(key=_rank_key)
-    accepted = None
     ranked = []
     for i, c in enumerate(scored):
         why = _rule(c)
-        ok = i == 0 and not why
-        ranked.append(dataclasses.replace(c, accepted=ok, reasons=why))
-        if ok:
-            accepted = c.name
-    # final model
-    if accepted is not None:
-        best = ranked[0]
-        p_after = set_values(p0, {q["key"]: q["value"] for q in best.parameters},
-                             enable=(accepted,))
-    else:
-        p_after = set_values(p0, _CTX["x_base"])
-    after_res = [replay(r, p_after) for r in runs_l]
-    after = [compare(r, res) for r, res in zip(runs_l, after_res, strict=True)]
-    resid_after = [analyse(r, res, chans) for r, res in zip(runs_l, after_res, strict=True)]
-    summary = _summary(accepted, ranked, resid_after, runs_l)
-    if base_findings:
-        summary = (f"Before any ranking: {'; '.join(base_findings)}. The ranking below is built "
-                   "on this declared-parameter baseline. " + summary)
-    _CTX.clear()
-    return Diagnosis(runs=tuple(r.name for r in runs_l), accepted=accepted,
-                     findings=base_findings,
-                     ranking=tuple(ranked), baseline=baseline, params_after=p_after,
-                     before=before, after=after, residual_before=resid_before,
-                     residual_after=resid_after, results_before=before_res,
-                     results_after=after_res, measured=runs_l, channels=tuple(chans),
-                     summary=summary, wall_s=time.perf_counter() - t_wall,
-                     workers=max(1, min(workers, len(cands))),
-                     replays={"nominal": len(runs_l) + probe_sims,
-                              "baseline": int(base_d.get("n_sims", 0)),
-                              "screen": int(sum(sc["n_sims"] for sc in screens)),
-                              "fit": int(sum(d.get("n_sims", 0) for d in raw_fit)),
-                              "final": len(runs_l)})
+        if i == 0 and not why:
+            inc = inclusion_frequency(c.name, fitted, base_d, outs_of, m_eff,
+                                      resamples=RESAMPLES)
+            c = dataclasses.replace(c, inclusion=inc)
+            if inc < RULE["min_inclusion"]:
+                why.append(f"selected in {100 * inc:.0f} % of the time-block resamples < "
+                           f"{100 * RULE['min_inclusion']:.0f} %")
+        ranked.append(dataclasses.replace(c, accepted=i == 0 and not why, reasons=why))
+    return ranked, fitted, screens
+
+
+def _masking(accepted: Sequence[str], full_d: Mapping[str, Any], m_eff: float,
+             outs_of: Mapping[str, tuple[str, ...]], workers: int) -> list[dict[str, Any]]:
+    """Refit the final set without each accepted effect; score the effect against the rest.
+
+    Returns one entry per effect: ``name``, the rule's ``reasons`` it fails against the
+    others (empty: it stays), ``gain_cv``, ``delta_bic``, ``output_gain``, ``n_sims`` and the
+    reduced model's ``fit`` (the baseline if the effect is dropped).
+    """
+    rests = [tuple(e for e in accepted if e != name) for name in accepted]
+    pool = _pool(min(workers, len(rests)))
+    try:
+        if pool is None:
+            fits = [_fit_model(None, None, r) for r in rests]
+        else:
+            fits = list(pool.map(_fit_model, [None] * len(rests), [None] * len(rests), rests))
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    out = []
+    for name, red in zip(accepted, fits, strict=True):
+        if not red.get("ok"):
+            out.append({"name": name, "reasons": [], "gain_cv": math.nan,
+                        "delta_bic": math.nan, "output_gain": math.nan,
+                        "n_sims": int(red.get("n_sims", 0)), "fit": red,
+                        "message": f"the refit without it failed: {red.get('message')}"})
+            continue
+        c = _candidate(full_d, name, red, m_eff, outs_of[name], _CTX["sigma"])
+        why = [w for w in _rule(c) if not w.startswith("ill-conditioned")]
+        out.append({"name": name, "reasons": why, "gain_cv": c.gain_cv,
+                    "delta_bic": c.delta_bic, "output_gain": c.output_gain,
+                    "n_sims": int(red.get("n_sims", 0)), "fit": red,
+                    "without": list(red["effects"])})
+    return out
 
 
 def baseline_findings(d: Mapping[str, Any]) -> list[str]:
@@ -735,24 +1105,44 @@ def baseline_findings(d: Mapping[str, Any]) -> list[str]:
     return findings(rows)
 
 
-def _summary(accepted: str | None, ranked: Sequence[Candidate],
+def _summary(accepted: Sequence[str], steps: Sequence[Step],
+             masked: Sequence[Mapping[str, Any]],
              resid: Sequence[Mapping[str, ChannelResidual]],
-             runs: Sequence[MeasuredRun]) -> str:
-    if accepted is not None:
-        c = ranked[0]
-        return (f"The residual is explained by the effect '{accepted}': held-out error "
-                f"{100 * c.gain_cv:.1f} % lower than the declared-parameter calibration, "
-                f"ΔBIC {c.delta_bic:+.1f}, its own channels ({', '.join(c.outputs)}) "
-                f"{100 * c.output_gain:.1f} % better.")
-    lines = ["No candidate of the library explains the residual: the residual is "
-             "unexplained."]
-    if ranked:
-        c = ranked[0]
-        lines.append(f"The best candidate, '{c.name}', fails the rule: "
-                     f"{'; '.join(c.reasons) or 'not significant'}.")
-    for k, run in enumerate(runs):
-        worst = sorted(resid[k].values(), key=lambda r: -r.ljung_box.q[0]
-                       if r.ljung_box.q else 0.0)[:3]
-        for r in worst:
-            lines.append(f"Run {run.name}: {r.signature()}.")
+             runs: Sequence[MeasuredRun],
+             order_lines: Sequence[Mapping[str, Any]] = ()) -> str:
+    lines = []
+    if accepted:
+        parts = []
+        for st in steps:
+            if st.accepted is None or st.accepted not in accepted:
+                continue
+            c = st.ranking[0]
+            parts.append(f"'{c.name}' (step {st.index + 1}: held-out error "
+                         f"{100 * c.gain_cv:.1f} % lower than {st.baseline.name}, ΔBIC "
+                         f"{c.delta_bic:+.1f}, its own channels ({', '.join(c.outputs)}) "
+                         f"{100 * c.output_gain:.1f} % better, selected in "
+                         f"{100 * c.inclusion:.0f} % of the resamples)")
+        noun = "effect" if len(accepted) == 1 else "effects, in this order"
+        lines.append(f"The residual is explained by the {noun}: {'; then '.join(parts)}.")
+    else:
+        lines.append("No candidate of the library explains the residual: the residual is "
+                     "unexplained.")
+    for m in masked:
+        lines.append(f"'{m['name']}' was accepted in its step but the others explain the data "
+                     f"as well without it (masking check: {'; '.join(m['reasons'])}); dropped.")
+    last = steps[-1] if steps else None
+    if last is not None and last.ranking and not last.accepted:
+        c = last.ranking[0]
+        lines.append(f"The best {'remaining ' if accepted else ''}candidate, '{c.name}', "
+                     f"fails the rule: {'; '.join(c.reasons) or 'not significant'}.")
+    if order_lines:
+        lines.append(("Not in the library" if not accepted else
+                      "Left in the residual, not in the library") + ": "
+                     + "; ".join(x["text"] for x in order_lines) + ".")
+    if not accepted:
+        for k, run in enumerate(runs):
+            worst = sorted(resid[k].values(), key=lambda r: -r.ljung_box.q[0]
+                           if r.ljung_box.q else 0.0)[:3]
+            for r in worst:
+                lines.append(f"Run {run.name}: {r.signature()}.")
     return " ".join(lines)

@@ -56,6 +56,27 @@ def _toml_plain(v: Any) -> Any:
     return list(v) if isinstance(v, tuple) else v
 
 
+def _step_table(d: Diagnosis) -> list[dict[str, Any]]:
+    """Per run and channel: the RMS error after every step (display units)."""
+    cols = [("nominal", {(r, e.channel): e.rms for r, errs in zip(d.runs, d.before, strict=True)
+                         for e in errs})]
+    for st in d.steps:
+        cols.append((st.baseline.name, {(r, e["channel"]): e["rms"] for r, errs in
+                                        zip(d.runs, st.baseline.errors, strict=True)
+                                        for e in errs}))
+    cols.append(("final", {(r, e.channel): e.rms for r, errs in zip(d.runs, d.after, strict=True)
+                           for e in errs}))
+    rows = []
+    for r, errs in zip(d.runs, d.before, strict=True):
+        for e in errs:
+            f, u = display_unit(e.channel)
+            row: dict[str, Any] = {"run": r, "channel": e.channel, "unit": u}
+            for label, vals in cols:
+                row[label] = vals.get((r, e.channel), math.nan) * f
+            rows.append(row)
+    return rows
+
+
 def _fmt(v: Any) -> str:
     if isinstance(v, float):
         if not math.isfinite(v):
@@ -137,8 +158,9 @@ def write_report(d: Diagnosis, out_dir: str | os.PathLike[str], *,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
-    hdr = (f"hmt-mj diagnose of {', '.join(d.runs)}\naccepted effect: {d.accepted}\n"
-           "declared parameters calibrated; the accepted effect (if any) switched on")
+    hdr = (f"hmt-mj diagnose of {', '.join(d.runs)}\naccepted effects, in order: "
+           f"{', '.join(d.accepted) or 'none'}\n"
+           "declared parameters calibrated; the accepted effects (if any) switched on")
     paths["params"] = write_params_toml(d.params_after, out / "calibrated.toml", header=hdr)
     pngs = _plots(d, out)
     for p in pngs:
@@ -155,23 +177,45 @@ def write_report(d: Diagnosis, out_dir: str | os.PathLike[str], *,
         md += ["## Findings on the declared physics (before the ranking)\n",
                *[f"* {f}" for f in d.findings], ""]
     md += [f"**Verdict.** {d.summary}\n",
-          f"Accepted effect: **{d.accepted or 'none'}**. Rule: held-out gain ≥ "
-          f"{100 * RULE['min_gain_cv']:.0f} %, ΔBIC ≤ {RULE['max_delta_bic']:.0f}, own-channel "
-          f"gain ≥ {100 * RULE['min_output_gain']:.0f} % (docs/diagnosis.md). Wall time "
-          f"{d.wall_s:.0f} s with {d.workers} worker(s).\n",
-          "## Error of every channel, before (nominal) and after\n",
+          f"Accepted effects, in order: **{', '.join(d.accepted) or 'none'}**. Rule: held-out "
+          f"gain ≥ {100 * RULE['min_gain_cv']:.0f} %, ΔBIC ≤ {RULE['max_delta_bic']:.0f}, "
+          f"own-channel gain ≥ {100 * RULE['min_output_gain']:.0f} %, selected in ≥ "
+          f"{100 * RULE['min_inclusion']:.0f} % of the time-block resamples, condition number "
+          f"≤ {RULE['max_cond']:.0e}, no effect parameter at a bound or unidentified "
+          f"(docs/diagnosis.md). Wall time {d.wall_s:.0f} s with {d.workers} worker(s); "
+          f"replays per stage: {', '.join(f'{k} {v}' for k, v in d.replays.items())}.\n",
+          "## Error of every channel after each step\n",
+          "RMS in display units: the nominal model, the declared-only calibration, then after "
+          "each accepted effect (each step refits every parameter of the step's model), and "
+          "the final model (after the masking check).\n",
+          _md_table(_step_table(d)),
+          "\n## Masking check\n",
+          ("Not needed (fewer than two effects accepted).\n" if len(d.accepted) + len(d.masked)
+           < 2 else _md_table([{"effect": m["name"], "without it": ", ".join(m["without"])
+                                or "(declared only)", "gain_cv_%": 100 * m["gain_cv"],
+                                "delta_bic": m["delta_bic"], "why dropped": "; ".join(
+                                    m["reasons"])} for m in d.masked])
+           if d.masked else "Every accepted effect still passes the rule against the "
+           "others.\n"),
+          "\n## Error of every channel, before (nominal) and after\n",
           "NRMS = RMS / span (0.5–99.5 % range of the measured channel, floored); "
           "NCCP is 1 for a perfect match.\n",
           _md_table(d.channel_table()),
           "\n## Ranked candidates\n",
           "![ranking](ranking.png)\n",
-          _md_table([{"rank": i + 1, "effect": c.name, "gain_cv_%": 100 * c.gain_cv,
-                      "delta_bic": c.delta_bic, "own_channels_gain_%": 100 * c.output_gain,
-                      "accepted": c.accepted, "why not": "; ".join(c.reasons)}
-                     for i, c in enumerate(d.ranking)]),
+          *[_md_table([{"step": st.index + 1, "against": st.baseline.name, "rank": i + 1,
+                        "effect": c.name, "gain_cv_%": 100 * c.gain_cv,
+                        "delta_bic": c.delta_bic, "own_channels_gain_%": 100 * c.output_gain,
+                        "cond": c.cond, "inclusion_%": 100 * c.inclusion,
+                        "accepted": c.accepted, "why not": "; ".join(c.reasons)}
+                       for i, c in enumerate(st.ranking)]) for st in d.steps if st.ranking],
           "\n### Fitted parameters of every candidate (95 % intervals)\n"]
-    for c in (d.baseline, *d.ranking):
-        md.append(f"\n**{c.name}**" + (" (accepted)" if c.accepted else "") + "\n")
+    for c in (d.baseline, *d.ranking, *(st.baseline for st in d.steps[1:]),
+              *(c for st in d.steps[1:] for c in st.ranking)):
+        if not c.parameters:
+            continue
+        md.append(f"\n**{c.name}**" + (f" (step {c.step + 1})" if c.step else "")
+                  + (" (accepted)" if c.accepted else "") + "\n")
         md.append(_md_table([{"parameter": q["key"], "unit": q["unit"], "start": q["start"],
                               "value": q["value"], "stderr": q["stderr"],
                               "ci95_lo": q["ci95"][0], "ci95_hi": q["ci95"][1]}
@@ -183,6 +227,14 @@ def write_report(d: Diagnosis, out_dir: str | os.PathLike[str], *,
                           "Q_after": d.residual_after[k][c].ljung_box.q[0],
                           "p_after": d.residual_after[k][c].ljung_box.p[0]}
                          for k, name in enumerate(d.runs) for c in d.residual_before[k]]))
+    md.append("\n## Not in the library: lines left in the residual\n")
+    md.append("Order analysis of every channel whose final residual is not white: spectral "
+              "lines locked to a shaft's rotation (order = cycles per revolution) or at a fixed "
+              "frequency, present in at least 3 of 4 time segments (docs/diagnosis.md).\n")
+    md.append(_md_table([{"channel": x["channel"], "line": x["text"],
+                          "prominence": x["prominence"], "share_%": 100 * x["share"],
+                          "persistence": x["persistence"]} for x in d.lines])
+              if d.lines else "None found.\n")
     md.append("\n## Residual signature after calibration\n")
     for k, name in enumerate(d.runs):
         for r in d.residual_after[k].values():

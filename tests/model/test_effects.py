@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 from scipy.signal import lfilter
@@ -108,14 +109,31 @@ def test_unknown_or_invalid_effect_settings_are_refused(tmp_path: Path, table: d
         Params().replace({"effects": table}, origin="fx.toml")
 
 
-def test_backlash_and_compliance_cannot_both_replace_the_coupling() -> None:
-    with pytest.raises(InputError, match="gear_vehicle"):
-        build_model(on(gear_backlash={}, driveline_compliance={}))
+def test_backlash_and_compliance_share_the_coupling_in_series() -> None:
+    """The shaft's compliance and the mesh's play in one coupling (issue 12's compound pair):
+    the stiffnesses in series, k_s = k·k_c/(k + k_c); at a torque reversal the relative angle
+    steps by the lash plus the flank-and-shaft deflection ΔT/k_s, and the run starts without a
+    jolt (the coupling is pre-twisted once, by the backlash)."""
+    kw = dict(istroke=-0.72, rng=1, valves=[1, 0, 0, 0, 1, 0], duration=0.8,
+              load=lambda t: np.where(t < 0.3, 100.0, -100.0))
+    k, b, k_c = 1.0e4, 0.02, 1.0e5
+    m = build_model(on(gear_backlash={}, driveline_compliance={}))
+    tid = mujoco.mj_name2id(m.model, mujoco.mjtObj.mjOBJ_TENDON, "coupling_vehicle")
+    assert m.model.tendon_stiffness[tid] == pytest.approx(k * k_c / (k + k_c))
+    r = hold(on(gear_backlash={}, driveline_compliance={}), **kw)
+    t = r.time_s
+    dt = Params().sim.plant_dt_s
+    rel = r["w_vehicle_rad_s"] - r["w_out_rad_s"]
+    # no start-up jolt: before the reversal the coupling carries the load within 2 N·m (either
+    # effect alone: 1.1 and 1.7 N·m; the hold's open-loop stroke settles in the first 0.1 s)
+    assert np.max(np.abs(r["tq_out_nm"][t < 0.3] - 100.0)) < 2.0
+    twist = np.sum(rel[t > 0.25]) * dt
+    assert twist == pytest.approx(b + 200.0 / (k * k_c / (k + k_c)), rel=0.05)
 
 
 def test_all_effects_together_run_without_mujoco_warning() -> None:
     # simulate raises SimulationError on any MuJoCo warning or reset
-    fx = {n: {} for n in EXPECTED if n != "gear_backlash"}
+    fx = {n: {} for n in EXPECTED}
     r = run_subshift(on(**fx), load_nm=100.0)
     assert np.all(np.isfinite(r["tq_out_nm"]))
     assert r["cap_cl2_nm"][-1] > 0.0

@@ -23,14 +23,14 @@ from hmt_mj.units import BAR_TO_PA, RPM_TO_RAD_S
 
 RUNS = ("subshift-12-nodelay", "subshift-12-100nm", "subshift-12-300nm")
 
-EXPECTED: dict[str, str | None] = {
-    "none": None,
-    "clutch_drag": "open_clutch_drag",
-    "shaft_compliance": "driveline_compliance",
-    "hsu_leak_growth": "hsu_leakage_pressure",
-    "line_sag+clutch_drag": "line_sag",
+EXPECTED: dict[str, tuple[str, ...]] = {
+    "none": (),
+    "clutch_drag": ("open_clutch_drag",),
+    "shaft_compliance": ("driveline_compliance",),
+    "hsu_leak_growth": ("hsu_leakage_pressure",),
+    "line_sag+clutch_drag": ("line_sag", "open_clutch_drag"),
 }
-"""What the diagnosis must accept first in each case (INDEX.md names what each plant carries;
+"""What the diagnosis must accept, in order (INDEX.md names what each plant carries;
 ``line_sag+clutch_drag`` carries two effects, and line sag is the larger one in these runs)."""
 
 INDEX_NAMES = {"clutch.mu": "cl_mu", "clutch.a_dis_s": "a_dis", "hsu.leakage_m3_s_pa": "C_L"}
@@ -81,12 +81,37 @@ def test_diagnosis_of_the_independent_cases(diagnosed, case: str):
     want = EXPECTED[case]
     # issue 11 point 5: none -> nothing accepted; one effect -> that effect; line sag + drag ->
     # line sag ranked and accepted first
+    assert d.accepted[:1] == want[:1], d.summary
+    if want:
+        assert d.ranking[0].name == want[0]
+        # the screen never kept the true effect from its full fit
+        assert next(c for c in d.ranking if c.name == want[0]).fitted
+        # issue 12 point 2: selected in at least 80 % of the time-block resamples
+        assert d.steps[0].ranking[0].inclusion >= 0.8
+
+
+EXTRA = {"shaft_compliance": (
+    "not met: after driveline_compliance, open_clutch_drag passes the rule too (held-out "
+    "gain 13.7 %, ΔBIC -176, own channels 48 %, selected in 100 % of the resamples): a "
+    "viscous torque in the open packs also damps the output mode, and the independent bench's "
+    "own shaft drag and inertia lumping differ from the model's (on the none case the same "
+    "drag misses the rule only on its own-channel gain, 19.4 % < 20 %). docs/diagnosis.md")}
+"""Cases whose whole set the forward selection does not get right yet, and why (strict)."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [
+    pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=(NOT_YET | EXTRA)[c]))
+    if c in NOT_YET or c in EXTRA else c for c in EXPECTED])
+def test_forward_selection_finds_the_whole_set(diagnosed, case: str):
+    """issue 12 points 1, 2 and 4: the whole set, in order, and nothing more; every accepted
+    effect selected in ≥ 80 % of the resamples; line sag + drag: both, line sag first."""
+    d = diagnosed(case)
+    want = EXPECTED[case]
     assert d.accepted == want, d.summary
-    if want is not None:
-        assert d.ranking[0].name == want
-    # the screen never kept the true effect from its full fit
-    if want is not None:
-        assert next(c for c in d.ranking if c.name == want).fitted
+    for step, name in zip(d.steps, want, strict=False):
+        assert step.accepted == name
+        assert step.ranking[0].inclusion >= 0.8
 
 
 @pytest.mark.slow

@@ -28,8 +28,10 @@ from hmt_mj.diagnosis.report import write_params_toml, write_report  # noqa: E40
 from hmt_mj.params import Params, load_params  # noqa: E402
 from hmt_mj.plant.effects import effect_class, names  # noqa: E402
 
-DECLARED = ("clutch.mu", "clutch.fill_time_s", "clutch.a_dis_s")
-"""Declared parameters fitted in the tests (the deviated ones that matter in a sub-shift)."""
+DECLARED = ("clutch.mu", "clutch.fill_time_s", "clutch.a_dis_s", "hsu.leakage_m3_s_pa")
+"""Declared parameters fitted in the tests: the ones ``synthetic.DEVIATIONS`` deviates (a
+deviation left out of the fit is an undeclared effect: with the leakage left out, a pressure-
+dependent leakage explains its 3 %)."""
 
 FAST = {"declared": DECLARED, "max_nfev": 4}
 
@@ -71,7 +73,7 @@ def test_undeclared_effect_is_found(effect: str):
     assert len(ranking) == len(names())  # issue 6: never the only candidate offered
     # issue 6: the right effect ranks first and is accepted (cross-validated gain, ΔBIC)
     assert ranking[0] == effect, f"ranking {ranking}: {d.summary}"
-    assert d.accepted == effect, d.summary
+    assert d.accepted == (effect,), d.summary
     # issue 6: the error of the channel it affects (PHYSICS.md §5 signature) falls by ≥ 50 %
     ch = _affected_channel(d, effect)
     before = {e.channel: e.rms for e in d.before[0]}[ch]
@@ -83,7 +85,7 @@ def test_undeclared_effect_is_found(effect: str):
 def test_no_effect_nothing_accepted(tmp_path: Path):
     run = synthetic.subshift_run(None)
     d = diagnose(run, **FAST)
-    assert d.accepted is None, d.summary  # issue 6: a run with no effect: nothing accepted
+    assert d.accepted == (), d.summary  # issue 6: a run with no effect: nothing accepted
     assert "no candidate" in d.summary.lower()
     paths = write_report(d, tmp_path, record=False)
     text = paths["report"].read_text()
@@ -104,15 +106,22 @@ def test_torque_ripple_outside_the_library_is_unexplained(tmp_path: Path):
     run = synthetic.subshift_run(None, extra=ripple, name="ripple")
     d = diagnose(run, **FAST)
     # issue 6: a disturbance outside the library: nothing accepted, the report says unexplained
-    assert d.accepted is None, d.summary
+    assert d.accepted == (), d.summary
     assert "unexplained" in d.summary
     sig = d.residual_after[0]["tq_out_nm"]  # the residual's signature names the ripple
     assert sig.peaks and abs(sig.peaks[0]["f_hz"] - 23.0) < 3.0
+    # issue 12 point 3a: the order analysis names it a line at a fixed frequency (23 Hz is no
+    # simple order of any shaft at the sub-shift's speeds: 0.86 of the input, 2.30 of the
+    # output), within its resolution (1/1.1 s, refined to ±0.1 Hz)
+    line = next(x for x in d.lines if x["channel"] == "tq_out_nm")
+    assert line["shaft"] == "fixed frequency" and abs(line["order"] - 23.0) < 0.1, d.summary
+    assert line["amplitude"] == pytest.approx(12.0, rel=0.15)
+    assert "Not in the library: " in d.summary
     paths = write_report(d, tmp_path, record=False)
     assert "unexplained" in paths["report"].read_text()
     obj = d.to_dict()
     json.dumps(obj)
-    assert obj["accepted"] is None
+    assert obj["accepted"] == []  # issue 12: the ordered list of accepted effects
     # issue 11: the baseline's findings are part of the result (a list, maybe empty)
     assert isinstance(obj["findings"], list) and obj["findings"] == list(d.findings)
     assert {"name", "parameters", "gain_cv", "delta_bic"} <= set(obj["ranking"][0])
@@ -127,7 +136,7 @@ def test_bench_runs_carry_line_sag(bench_dir: Path, tmp_path: Path):
     runs = [load_run(bench_dir / f"subshift-12-{n}.json") for n in ("100nm", "nodelay")]
     d = diagnose(runs, **FAST)
     # issue 6 / shared/bench/INDEX.md: the bench runs carry the line-pressure sag
-    assert d.accepted == "line_sag", d.summary
+    assert d.accepted[:1] == ("line_sag",), d.summary
     paths = write_report(d, tmp_path)
     assert paths["report"].exists() and paths["params"].exists()
     p = load_params(paths["params"])

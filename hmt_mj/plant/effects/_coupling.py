@@ -36,17 +36,36 @@ EQUALITY = "gear_vehicle"
 """The rigid equality the coupling replaces."""
 
 OWNERS = ("driveline_compliance", "gear_backlash")
-"""Effects that replace ``gear_vehicle``; at most one may be enabled."""
+"""Effects that replace ``gear_vehicle``. Both may be enabled: the shaft's compliance and the
+mesh's play are in series in one coupling (:func:`add_tendon`)."""
+
+
+def series(a: float, b: float) -> float:
+    """Two springs (or dampers) in series: ``a·b/(a + b)`` (0 if either is 0)."""
+    return a * b / (a + b) if a > 0.0 and b > 0.0 else 0.0
+
+
+def both_enabled(params: Any) -> bool:
+    """Whether the compliance and the backlash share the coupling."""
+    return all(params.effects.get(n, {}).get("enabled") for n in OWNERS)
 
 
 def add_tendon(spec: Any, params: Any, owner: str, stiffness: float, damping: float) -> None:
-    """Add the coupling tendon to ``spec`` (refused if another effect already replaces it)."""
-    others = [n for n in OWNERS if n != owner and params.effects.get(n, {}).get("enabled")]
-    if others:
-        raise InputError(f"effects.{owner}: [effects.{others[0]}] also replaces the rigid "
-                         f"HMT output coupling ({EQUALITY}); enable only one of them")
+    """Add the coupling tendon to ``spec``, or join the one another owner added.
+
+    With the driveline compliance and the gear backlash both enabled, the play sits in series
+    with the shaft: one tendon whose spring is the two stiffnesses in series
+    (``k·k_c/(k + k_c)``; the dead band is set at attach by the backlash) and whose damping is
+    the larger of the two given at build (the backlash's contact damping is switched at run
+    time, :mod:`hmt_mj.plant.effects.gear_backlash`).
+    """
     if spec.equality(EQUALITY) is None:
         raise InputError(f"effects.{owner}: the model has no equality {EQUALITY!r}")
+    ten = spec.tendon(TENDON)
+    if ten is not None:
+        ten.stiffness = [series(float(ten.stiffness[0]), stiffness), 0.0, 0.0]
+        ten.damping = [max(float(ten.damping[0]), damping), 0.0, 0.0]
+        return
     ten = spec.add_tendon(name=TENDON, stiffness=[stiffness, 0.0, 0.0],
                           damping=[damping, 0.0, 0.0], springlength=[0.0, 0.0])
     ten.wrap_joint("vehicle", 1.0)

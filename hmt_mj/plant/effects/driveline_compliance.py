@@ -34,6 +34,11 @@ J ≈ 4.5 kg·m²) the new mode is the vehicle inertia on the shaft, f ≈ sqrt(
 ``damping_ratio`` 0.05: assumed, the low end of PHYSICS.md §5 item 8's 0.05–0.2, so that the
 ringing is clearly visible; the damping is c = 2ζ·sqrt(k·J_veh) (20 N·m·s/rad by default).
 
+With :mod:`hmt_mj.plant.effects.gear_backlash` enabled too, the two share one coupling: the
+shaft's spring in series with the mesh's flanks across the play (the stiffnesses in series,
+the shaft's damper in series with the contact damping while the flanks touch, nothing in the
+gap).
+
 Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
 effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): no Python at
 all (the spring and its damper live in MuJoCo); ``mj_step`` changed by −0.12 µs per step at
@@ -46,7 +51,7 @@ from typing import Any, ClassVar
 
 from hmt_mj.params import DrivelineComplianceParams
 from hmt_mj.plant.effects import Effect, register
-from hmt_mj.plant.effects._coupling import SpringCoupling, add_tendon
+from hmt_mj.plant.effects._coupling import SpringCoupling, add_tendon, both_enabled
 
 
 @register
@@ -63,5 +68,11 @@ class DrivelineCompliance(Effect):
             params.vehicle.inertia_at_output_kgm2))
 
     def attach(self, plant: Any) -> None:
-        """Pre-twist the spring to the initial torque and switch ``gear_vehicle`` off."""
+        """Pre-twist the spring to the initial torque and switch ``gear_vehicle`` off.
+
+        With the gear backlash in the same coupling, the backlash pre-twists it (with its dead
+        band) and this effect does nothing at run time.
+        """
+        if both_enabled(plant.params):
+            return
         self.coupling = SpringCoupling(plant)

@@ -46,9 +46,9 @@ from __future__ import annotations
 import math
 from typing import Any, ClassVar
 
-from hmt_mj.params import GearBacklashParams
+from hmt_mj.params import DrivelineComplianceParams, GearBacklashParams
 from hmt_mj.plant.effects import Effect, register
-from hmt_mj.plant.effects._coupling import SpringCoupling, add_tendon
+from hmt_mj.plant.effects._coupling import SpringCoupling, add_tendon, both_enabled, series
 
 
 @register
@@ -69,6 +69,10 @@ class GearBacklash(Effect):
         jv = plant.params.vehicle.inertia_at_output_kgm2
         self._c = 2.0 * self.p.contact_damping_ratio * math.sqrt(
             self.p.contact_stiffness_nm_rad * jv)
+        if both_enabled(plant.params):  # the shaft's damper in series with the contact's
+            shaft = plant.params.effects["driveline_compliance"]
+            self._c = series(self._c, DrivelineComplianceParams(**{
+                k: v for k, v in shaft.items() if k != "enabled"}).damping_nm_s_rad(jv))
         self._t = self.coupling.tendon
         # memoryviews: items read as plain floats (the dead band is fixed during the run)
         self._ls = memoryview(plant.model.tendon_lengthspring[self._t])
