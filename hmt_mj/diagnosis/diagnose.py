@@ -668,14 +668,33 @@ def _candidate(d: Mapping[str, Any], name: str, base: Mapping[str, Any] | None,
                      message=d.get("message", ""), cond=float(d.get("cond", math.nan)))
 
 
-def _rank_key(c: Candidate) -> tuple[bool, float, float]:
-    """Sort key: fitted candidates by held-out gain (ties by BIC), then the screened out.
+def _rank_key(c: Candidate) -> tuple[int, float, float]:
+    """Sort key: well-posed fits by gain, then the ill-posed, then the screened out.
 
-    The candidates the screen kept from the full fit follow, by their screen's gain.
+    Fits are ordered by held-out gain (ties by BIC). A fit that is ill-conditioned or leaves
+    an effect parameter at a bound or unidentified (:func:`_ill_posed`) is not a model of the
+    data, whatever its gain: it ranks after every well-posed fit, so that it cannot hide the
+    best well-posed candidate behind it. The candidates the screen kept from the full fit
+    follow, by their screen's gain.
     """
-    if c.fitted:
-        return (False, -c.gain_cv, c.bic)
-    return (True, -c.screen.get("gain", -math.inf), 0.0)
+    if c.fitted and c.ok:
+        return (1 if _ill_posed(c) else 0, -c.gain_cv, c.bic)
+    return (2, -c.screen.get("gain", -math.inf), 0.0)
+
+
+def _ill_posed(c: Candidate) -> list[str]:
+    """Why the fit of ``c`` does not say what its parameters are (empty: well posed)."""
+    why = []
+    own = [{"parameter": q["key"], "value": q["value"], "unit": q["unit"],
+            "lo": q["bounds"][0], "hi": q["bounds"][1], "stderr": q["stderr"],
+            "ci95_lo": q["ci95"][0], "ci95_hi": q["ci95"][1]}
+           for q in c.parameters if q["key"].startswith(f"effects.{c.name}.")]
+    for f in findings(own):
+        why.append(f.replace("the declared physics cannot fit these runs: ", ""))
+    if not c.cond <= RULE["max_cond"]:
+        why.append(f"ill-conditioned fit: condition number {c.cond:.3g} > "
+                   f"{RULE['max_cond']:.0e}")
+    return why
 
 
 def _rule(c: Candidate) -> list[str]:
@@ -692,16 +711,7 @@ def _rule(c: Candidate) -> list[str]:
     if c.output_gain < RULE["min_output_gain"]:
         why.append(f"its own channels ({', '.join(c.outputs) or 'none declared'}) improve by "
                    f"{100 * c.output_gain:.1f} % < {100 * RULE['min_output_gain']:.0f} %")
-    own = [{"parameter": q["key"], "value": q["value"], "unit": q["unit"],
-            "lo": q["bounds"][0], "hi": q["bounds"][1], "stderr": q["stderr"],
-            "ci95_lo": q["ci95"][0], "ci95_hi": q["ci95"][1]}
-           for q in c.parameters if q["key"].startswith(f"effects.{c.name}.")]
-    for f in findings(own):
-        why.append(f.replace("the declared physics cannot fit these runs: ", ""))
-    if not c.cond <= RULE["max_cond"]:
-        why.append(f"ill-conditioned fit: condition number {c.cond:.3g} > "
-                   f"{RULE['max_cond']:.0e}")
-    return why
+    return why + _ill_posed(c)
 
 
 def inclusion_frequency(chosen: str, fitted: Mapping[str, Mapping[str, Any]],
@@ -724,7 +734,7 @@ def inclusion_frequency(chosen: str, fitted: Mapping[str, Mapping[str, Any]],
         The candidate examined.
     fitted : mapping
         Name -> plain-data fit result (``held_blocks``, ``fit_blocks``, ``keys``) of every
-        candidate fitted in the step.
+        candidate that competes with ``chosen``: the step's well-posed fits.
     base : mapping
         The step's baseline fit result.
     outputs : mapping
@@ -1051,7 +1061,10 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
     for i, c in enumerate(scored):
         why = _rule(c)
         if i == 0 and not why:
-            inc = inclusion_frequency(c.name, fitted, base_d, outs_of, m_eff,
+            # its competitors in the resamples: the well-posed fits (as in the ranking)
+            rivals = {o.name: fitted[o.name] for o in scored
+                      if o.name in fitted and o.ok and not _ill_posed(o)}
+            inc = inclusion_frequency(c.name, rivals, base_d, outs_of, m_eff,
                                       resamples=RESAMPLES)
             c = dataclasses.replace(c, inclusion=inc)
             if inc < RULE["min_inclusion"]:

@@ -137,6 +137,12 @@ def test_bench_runs_carry_line_sag(bench_dir: Path, tmp_path: Path):
     d = diagnose(runs, **FAST)
     # issue 6 / shared/bench/INDEX.md: the bench runs carry the line-pressure sag
     assert d.accepted[:1] == ("line_sag",), d.summary
+    # issue 12 point 4: the report states which effects the bench carries and with what
+    # confidence (held-out gain, ΔBIC and the share of the resamples that select each)
+    for st, name in zip(d.steps, d.accepted, strict=False):
+        assert st.ranking[0].name == name and st.ranking[0].inclusion >= 0.8
+        assert f"'{name}' (step {st.index + 1}: held-out error" in d.summary
+    assert "% of the resamples" in d.summary
     paths = write_report(d, tmp_path)
     assert paths["report"].exists() and paths["params"].exists()
     p = load_params(paths["params"])
