@@ -78,6 +78,7 @@ __all__ = [
     "RESAMPLES",
     "RULE",
     "SCREEN_MIN_GAIN",
+    "SCREEN_TOP",
     "Candidate",
     "Diagnosis",
     "Step",
@@ -121,6 +122,11 @@ MAX_EFFECT_PARAMS = 3
 
 SCREEN_STEPS = 3
 """Chord steps of a candidate's screen (the Jacobian kept, one replay of each run per step)."""
+
+SCREEN_TOP = 4
+"""At most this many candidates of a step are fitted in full: those whose screens gained the
+most (two rounds of the 2-worker pool). The tests check on every synthetic and bench case that
+the true effect was among them (it is then ranked and accepted)."""
 
 SCREEN_MIN_GAIN = 0.025
 """In-sample gain over the baseline's cost a candidate's screen must predict (or its checked
@@ -219,15 +225,18 @@ def condition_number(jac: np.ndarray) -> float:
     """Condition number of the column-normalised Jacobian (1 for orthogonal columns).
 
     Each column is scaled to unit norm first, so that the number measures how nearly the
-    parameters' effects on the residual are linearly dependent, not their units. ``inf`` for
-    a zero or rank-deficient column set.
+    parameters' effects on the residual are linearly dependent, not their units. A zero
+    column (a parameter the runs do not inform at all: a clutch's friction in a stroke test)
+    is left out: its interval is infinite, which the findings report on their own. ``inf``
+    for linearly dependent columns.
     """
     if jac.ndim != 2 or jac.shape[1] == 0:
         return 1.0
     norms = np.linalg.norm(jac, axis=0)
-    if np.any(norms == 0.0):
-        return math.inf
-    sv = np.linalg.svd(jac / norms, compute_uv=False)
+    live = norms > 0.0
+    if not np.any(live):
+        return 1.0
+    sv = np.linalg.svd(jac[:, live] / norms[live], compute_uv=False)
     return float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
 
 
@@ -359,6 +368,17 @@ def _screen(name: str) -> dict[str, Any]:
                         enable=(name,))
         u0 = np.array([f.to_u(f.start) for f in free])
         r0 = obj.residual_u(u0)
+        # or from the step's starting values of the declared parameters (the nominal ones in
+        # the first step), if the effect fits better there: the baseline may have moved a
+        # declared parameter far to mimic the effect (a leakage coefficient inflated to stand
+        # for a leakage that grows with pressure), and adding the effect on top of that is a
+        # start the linearised steps do not come back from (one replay more)
+        x_nom = {f.key: f.start for f in ctx["declared"]}
+        u_n = np.array([f.to_u(x_nom.get(f.key, f.start)) for f in free])
+        if not np.allclose(u_n, u0):
+            r_n = obj.residual_u(u_n)
+            if float(r_n @ r_n) < float(r0 @ r0):
+                u0, r0 = u_n, r_n
         # the effect's columns by forward differences; the declared ones from the baseline
         j_own = fd_jacobian(obj, u0, ctx["diff_step"], columns=range(len(declared), len(free)))
         jac = np.hstack([ctx["base_jac_u"], j_own])
@@ -1026,6 +1046,11 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
                 f"{100 * sc['predicted']:.1f} %, checked {100 * sc['checked']:.1f} % "
                 f"({'fit' if sc['passed'] else 'not fitted'}, {sc['n_sims']} replays, "
                 f"{sc['wall_s']:.1f} s)")
+        # at most SCREEN_TOP full fits, the best screens first
+        ranked_sc = sorted((sc for sc in screens if sc["passed"]), key=lambda sc: -sc["gain"])
+        for sc in ranked_sc[SCREEN_TOP:]:
+            sc["passed"] = False
+            sc["below_top"] = True
         to_fit = [sc["name"] for sc in screens if sc["passed"]]
         x_scr = [sc.get("x") for sc in screens if sc["passed"]]
         if pool is None:
@@ -1043,6 +1068,8 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
             cand = _candidate(fitted[c], c, base_d, m_eff, outs, _CTX["sigma"])
         else:
             why = (sc.get("message") or "screen failed") if not sc["ok"] else (
+                f"screened out: its screen's gain ({100 * sc['gain']:.1f} %) is not among the "
+                f"{SCREEN_TOP} best of the step" if sc.get("below_top") else
                 f"screened out: the linearised fit predicts an in-sample gain of "
                 f"{100 * sc['predicted']:.1f} % and its step reaches {100 * sc['checked']:.1f} "
                 f"% < {100 * SCREEN_MIN_GAIN:.1f} %")

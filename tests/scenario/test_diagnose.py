@@ -39,19 +39,30 @@ STROKE_EFFECTS = {"swash_rate_limit"}
 """Effects invisible at the constant stroke of a sub-shift: tested on stroke steps."""
 
 
-TRUTH: dict[str, tuple[dict[str, float], float]] = {
+def _reversal(t):
+    """+100 N·m, then −100 N·m from 1.0 s (drive to coast after the 1→2 lock-up)."""
+    return np.where(np.asarray(t) < 1.0, 100.0, -100.0)
+
+
+TRUTH: dict[str, tuple[dict[str, float], object]] = {
     "hsu_leakage_pressure": ({"p_ref_pa": 1.0e7}, 300.0),
     "slip_friction": ({"static_ratio": 1.8}, 300.0),
+    "gear_backlash": ({}, _reversal),
 }
 """Effect values and load (N·m) of the "measured" rig where the defaults at 100 N·m are too
 weak to see (the leakage rise needs HSU pressure; at 100 N·m the on-coming pack stops the slip
 the leakage leaves within 2 ms of its kiss, too briefly for a slip-dependent friction to show:
-at 300 N·m the tie-up slip lasts 10 ms)."""
+at 300 N·m the tie-up slip lasts 10 ms). The backlash's play shows only where the transmitted
+torque changes sign: the sub-shift's output torque dips but never crosses zero (81 N·m at its
+minimum at 100 N·m), so the flanks never part in it and the lash is unidentified (its interval
+infinite: not accepted, issue 12); the load reverses after the lock-up (PHYSICS.md §5 item 9:
+drive ↔ coast)."""
 
 
 def _run_for(effect: str | None, **kw):
     if effect in STROKE_EFFECTS:
-        return synthetic.stroke_steps_run(effect, **kw)
+        # the step up and back down (0.5 s and 2.0 s): each rate limit is identified
+        return synthetic.stroke_steps_run(effect, duration_s=2.6, **kw)
     values, load = TRUTH.get(effect or "", ({}, 100.0))
     return synthetic.subshift_run(effect, values, load_nm=load, **kw)
 
@@ -89,7 +100,7 @@ def test_no_effect_nothing_accepted(tmp_path: Path):
     assert "no candidate" in d.summary.lower()
     paths = write_report(d, tmp_path, record=False)
     text = paths["report"].read_text()
-    assert "Accepted effect: **none**" in text
+    assert "Accepted effects, in order: **none**" in text
     assert not load_params(paths["params"]).effects
 
 

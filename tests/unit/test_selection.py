@@ -69,8 +69,9 @@ def test_condition_number_of_two_columns(angle_deg: float):
     assert condition_number(jac) == pytest.approx(1.0 / math.tan(a / 2.0), rel=1e-6)
 
 
-def test_condition_number_of_a_dead_column():
-    """A parameter that moves nothing: its direction is unidentified, the number infinite."""
-    jac = np.array([[1.0, 0.0], [2.0, 0.0]])
-    assert condition_number(jac) == math.inf
+def test_condition_number_of_dead_and_dependent_columns():
+    """A parameter that moves nothing is left out (its infinite interval is a finding of its
+    own); two proportional columns are dependent: the number is infinite."""
+    assert condition_number(np.array([[1.0, 0.0], [2.0, 0.0]])) == 1.0
+    assert condition_number(np.array([[1.0, -2.0], [2.0, -4.0]])) > 1e15
     assert condition_number(np.zeros((5, 0))) == 1.0

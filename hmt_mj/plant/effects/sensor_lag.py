@@ -33,7 +33,9 @@ low-pass); ``torque_dead_time_s`` 1 ms: assumed, one DAQ sample (MicroAutoBox at
 §3.1); ``speed_dead_time_s`` 10 ms: assumed (§5 item 17: speed-calculation delay of one window,
 10 ms, the TCU period); ``speed_time_constant_s`` 0; pressure and stroke 0 (off unless
 configured; §5 item 15 is the valve's own dead time, already in the model's td_on/td_off). A
-dead time is rounded to whole samples of the record.
+dead time between two samples of the record interpolates linearly between them (a rounded dead
+time is a staircase in the parameter, which a calibration's finite differences cannot see:
+its interval would be infinite).
 
 Cost per step (one plant period; ``benchmarks/bench_period.py``, the 20 s launch with this
 effect alone, defaults, paper TCU; trimmed means on the shared 2-core machine): none during the
@@ -62,6 +64,13 @@ GROUPS: dict[str, tuple[str, ...]] = {
 """The recorded channels of each sensor group."""
 
 
+def _shift(y: np.ndarray, m: int) -> np.ndarray:
+    """``y`` delayed by ``m`` samples, held at ``y[0]`` before the start."""
+    if m <= 0:
+        return y
+    return np.concatenate([np.full(min(m, y.size), y[0]), y[:-m]])[: y.size]
+
+
 def delay_and_lag(x: np.ndarray, dt_s: float, dead_time_s: float,
                   time_constant_s: float) -> np.ndarray:
     """A sampled signal seen through a dead time and a first-order lag (starting at rest).
@@ -73,14 +82,21 @@ def delay_and_lag(x: np.ndarray, dt_s: float, dead_time_s: float,
     dt_s
         Sample period, s.
     dead_time_s
-        Dead time, s (rounded to whole samples).
+        Dead time, s (between samples, the signal is interpolated linearly).
     time_constant_s
         First-order time constant, s (0: none).
     """
     y = np.asarray(x, dtype=float)
-    n = round(dead_time_s / dt_s)
-    if n > 0:
-        y = np.concatenate([np.full(min(n, y.size), y[0]), y[:-n]])[: y.size]
+    d = max(dead_time_s / dt_s, 0.0)
+    n, frac = int(math.floor(d)), d - math.floor(d)
+    if frac < 1e-9:  # a whole number of samples: a plain shift
+        frac = 0.0
+    if (n > 0 or frac > 0.0) and y.size:
+        # y_k = (1 − f)·x_(k−n) + f·x_(k−n−1): the delayed signal interpolated linearly
+        # between samples, so that the record moves continuously with the dead time (a
+        # calibration's finite differences see it); x held at x_0 before the start
+        lo = _shift(y, n)
+        y = (1.0 - frac) * lo + frac * _shift(y, n + 1) if frac > 0.0 else lo
     if time_constant_s > 0.0 and y.size:
         a = math.exp(-dt_s / time_constant_s)
         # z_k = a·z_(k−1) + (1 − a)·y_k with z_(−1) = y_0 (at rest)
