@@ -1,4 +1,4 @@
-"""Diagnosis: which effect of the library explains a replay's residual, if any.
+"""Diagnosis: which effects of the library explain a replay's residual, in order, if any.
 
 Procedure (``docs/diagnosis.md`` explains the choices):
 
@@ -32,7 +32,17 @@ Procedure (``docs/diagnosis.md`` explains the choices):
    held-out-independent check that the effect acts where it claims: the weighted sum of
    squares (the fit's weights ``1/σ²``) over its own ``outputs`` channels (the channels it says
    it changes most) falls by ≥ 20 % against the baseline. Otherwise nothing is accepted, and
-   the report describes the residual's signature.
+   the report describes the residual's signature. A fit that is ill-conditioned (condition
+   number > ``RULE["max_cond"]``) or leaves an effect parameter at a bound or unidentified is
+   ranked after every well-posed one and never accepted.
+8. **Stability.** The best candidate is accepted only if it is selected in at least 80 % of
+   time-block bootstrap resamples of the runs (:func:`inclusion_frequency`).
+9. **Forward selection.** An accepted effect joins the baseline (its parameters refitted with
+   the declared ones) and the remaining candidates are screened, fitted and ranked again
+   against it, until none passes or :data:`MAX_EFFECTS` are accepted; a **masking check** then
+   refits the final set without each effect and drops one the others explain as well.
+10. **What the library lacks.** Lines left in the final residual, locked to a shaft's rotation
+    or at a fixed frequency, are named by shaft, order and amplitude (:func:`residual_lines`).
 
 Every fit (baseline and candidates) starts with a derivative-free compass search
 (:func:`hmt_mj.diagnosis.calibrate.pattern_search`) before the least-squares polish: time parameters
@@ -945,7 +955,10 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     # masking: with two or more accepted, each must still pass the rule against the others
     masked: list[dict[str, Any]] = []
     while len(accepted) >= 2:
+        # the reduced models start at the final values: Gauss–Newton only, no compass search
+        _CTX.update(search_evals=0)
         drops = _masking(accepted, step_d, m_eff, outs_of, workers)
+        _CTX.update(search_evals=search_evals)
         replays["masking"] += int(sum(m["n_sims"] for m in drops))
         failing = [m for m in drops if m["reasons"]]
         if not failing:
