@@ -51,11 +51,12 @@ shift signal edges, and Gauss–Newton alone stalls far from their optimum.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import multiprocessing as mp
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -329,6 +330,8 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
         nb, nch = int(blk.max()) + 1, len(obj.layout.channel)
         fit_blocks = np.bincount(blk * nch + obj.layout.chan, weights=cal.residual ** 2,
                                  minlength=nb * nch).reshape(nb, nch)
+        block_run = np.zeros(nb, dtype=int)
+        block_run[blk] = obj.layout.run  # a block lies within one run
         results = obj.simulate(cal.x)
         errors = [[e.to_dict() for e in compare(r, res)]
                   for r, res in zip(obj.runs, results, strict=True)]
@@ -340,9 +343,7 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
                    errors=errors, n_sims=obj.n_sims, trace=list(cal.cost_trace),
                    cond=condition_number(cal.jac_u()),
                    held_blocks=np.bincount(blk, weights=h_el, minlength=nb),
-                   fit_blocks=fit_blocks, block_run=np.bincount(
-                       blk, weights=obj.layout.run, minlength=nb) / np.maximum(
-                       np.bincount(blk, minlength=nb), 1),
+                   fit_blocks=fit_blocks, block_run=block_run,
                    block_channels=list(obj.layout.channel),
                    effects=list(effects) if effects is not None else list(ctx["effects"]))
     except (SimulationError, InputError, ValueError, np.linalg.LinAlgError) as exc:
@@ -667,10 +668,7 @@ def _candidate(d: Mapping[str, Any], name: str, base: Mapping[str, Any] | None,
                          gain_cv=-math.inf, aic=math.inf, bic=math.inf, delta_bic=math.inf,
                          output_gain=0.0, outputs=outputs, errors=[], ok=False,
                          message=d.get("message", ""), wall_s=d.get("wall_s", 0.0))
-    params = [{"key": k, "value": x, "stderr": se, "ci95": ci, "unit": u, "start": x0,
-               "bounds": b}
-              for k, x, se, ci, u, x0, b in zip(d["keys"], d["x"], d["stderr"], d["ci95"],
-                                                d["units"], d["x0"], d["bounds"], strict=True)]
+    params = _parameters(d)
     aic, bic = _ic(d["cost"], d["m"], m_eff, len(d["keys"]))
     held = float(sum(d["heldout"]))
     gain = 0.0 if base is None else 1.0 - held / float(sum(base["heldout"]))
@@ -714,13 +712,9 @@ def _rank_key(c: Candidate) -> tuple[int, float, float]:
 
 def _ill_posed(c: Candidate) -> list[str]:
     """Why the fit of ``c`` does not say what its parameters are (empty: well posed)."""
-    why = []
-    own = [{"parameter": q["key"], "value": q["value"], "unit": q["unit"],
-            "lo": q["bounds"][0], "hi": q["bounds"][1], "stderr": q["stderr"],
-            "ci95_lo": q["ci95"][0], "ci95_hi": q["ci95"][1]}
-           for q in c.parameters if q["key"].startswith(f"effects.{c.name}.")]
-    for f in findings(own):
-        why.append(f.replace("the declared physics cannot fit these runs: ", ""))
+    own = [q for q in c.parameters if q["key"].startswith(f"effects.{c.name}.")]
+    why = [f.replace("the declared physics cannot fit these runs: ", "")
+           for f in _findings_of(own)]
     if not c.cond <= RULE["max_cond"]:
         why.append(f"ill-conditioned fit: condition number {c.cond:.3g} > "
                    f"{RULE['max_cond']:.0e}")
@@ -773,7 +767,7 @@ def inclusion_frequency(chosen: str, fitted: Mapping[str, Mapping[str, Any]],
         Effective number of independent samples (the BIC's).
     """
     rng = np.random.default_rng(seed)
-    runs = np.asarray(base["block_run"]).round().astype(int)
+    runs = np.asarray(base["block_run"], dtype=int)
     idx = np.concatenate([rng.choice(np.flatnonzero(runs == k), size=(resamples,
                                                                        int(np.sum(runs == k))))
                           for k in np.unique(runs)], axis=1)
@@ -934,19 +928,17 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
         remaining.remove(best.name)
         say(f"step {k + 1}: accepted {best.name} (gain_cv {100 * best.gain_cv:.1f} %, "
             f"selected in {100 * best.inclusion:.0f} % of the resamples)")
-        _CTX["values"].update(dict(zip(raw[best.name]["keys"], raw[best.name]["x"],
-                                       strict=True)))
+        _CTX["values"].update(_values(raw[best.name]))
         # the new baseline: the accepted fit, polished once more with its Jacobian and
         # cross-validated as a baseline (no compass search: it starts at the optimum)
         _set_model(tuple(accepted))
-        _CTX.update(search_evals=0)
-        step_d = _fit_model(None)
-        _CTX.update(search_evals=search_evals)
+        with _no_search():
+            step_d = _fit_model(None)
         replays["refit"] += int(step_d.get("n_sims", 0))
         if not step_d.get("ok"):
             raise SimulationError(f"diagnose: the refit with {_label(accepted)} failed: "
                                   f"{step_d.get('message')}")
-        _CTX["values"].update(dict(zip(step_d["keys"], step_d["x"], strict=True)))
+        _CTX["values"].update(_values(step_d))
         if len(accepted) >= MAX_EFFECTS or not remaining:
             steps.append(Step(index=k + 1, effects=tuple(accepted),
                               baseline=_candidate(step_d, _label(accepted), None, m_eff, ()),
@@ -955,10 +947,8 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     # masking: with two or more accepted, each must still pass the rule against the others
     masked: list[dict[str, Any]] = []
     while len(accepted) >= 2:
-        # the reduced models start at the final values: Gauss–Newton only, no compass search
-        _CTX.update(search_evals=0)
-        drops = _masking(accepted, step_d, m_eff, outs_of, workers)
-        _CTX.update(search_evals=search_evals)
+        with _no_search():  # the reduced models start at the final values
+            drops = _masking(accepted, step_d, m_eff, outs_of, workers)
         replays["masking"] += int(sum(m["n_sims"] for m in drops))
         failing = [m for m in drops if m["reasons"]]
         if not failing:
@@ -968,10 +958,9 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
         masked.append({k_: v for k_, v in worst.items() if k_ not in ("fit",)})
         accepted.remove(worst["name"])
         step_d = worst["fit"]
-        _CTX["values"].update(dict(zip(step_d["keys"], step_d["x"], strict=True)))
+        _CTX["values"].update(_values(step_d))
     # final model
-    p_after = set_values(p0, dict(zip(step_d["keys"], step_d["x"], strict=True)),
-                         enable=tuple(accepted))
+    p_after = set_values(p0, _values(step_d), enable=tuple(accepted))
     after_res = [replay(r, p_after) for r in runs_l]
     after = [compare(r, res) for r, res in zip(runs_l, after_res, strict=True)]
     resid_after = [analyse(r, res, chans) for r, res in zip(runs_l, after_res, strict=True)]
@@ -1025,6 +1014,22 @@ def residual_lines(runs: Sequence[MeasuredRun], results: Sequence[Any]) -> list[
     return out
 
 
+def _values(d: Mapping[str, Any]) -> dict[str, float]:
+    """Key -> fitted value of a plain-data fit result."""
+    return dict(zip(d["keys"], d["x"], strict=True))
+
+
+@contextlib.contextmanager
+def _no_search() -> Iterator[None]:
+    """Fits inside start at an optimum: Gauss–Newton only, no compass search."""
+    kept = _CTX["search_evals"]
+    _CTX["search_evals"] = 0
+    try:
+        yield
+    finally:
+        _CTX["search_evals"] = kept
+
+
 def _label(effects: Sequence[str]) -> str:
     return "(declared only)" if not effects else "declared + " + " + ".join(effects)
 
@@ -1043,7 +1048,7 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
     Returns the ranked candidates (the first one ``accepted`` if it passes the rule and the
     stability check), the plain-data fits by name and the screens.
     """
-    _CTX["x_base"] = dict(zip(base_d["keys"], base_d["x"], strict=True))
+    _CTX["x_base"] = _values(base_d)
     if not cands:
         return [], {}, []
     pool = _pool(min(_CTX.get("workers", 2), len(cands)))
@@ -1149,13 +1154,28 @@ def _masking(accepted: Sequence[str], full_d: Mapping[str, Any], m_eff: float,
     return out
 
 
+def _parameters(d: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """A fit's parameters as :attr:`Candidate.parameters` lists them.
+
+    A record without its start values (``x0``) gives the fitted ones as the start.
+    """
+    return [{"key": k, "value": x, "stderr": se, "ci95": ci, "unit": u, "start": x0,
+             "bounds": b}
+            for k, x, se, ci, u, x0, b in zip(d["keys"], d["x"], d["stderr"], d["ci95"],
+                                              d["units"], d.get("x0", d["x"]), d["bounds"],
+                                              strict=True)]
+
+
+def _findings_of(parameters: Sequence[Mapping[str, Any]]) -> list[str]:
+    """:func:`hmt_mj.diagnosis.calibrate.findings` of :attr:`Candidate.parameters` entries."""
+    return findings([{"parameter": q["key"], "value": q["value"], "unit": q["unit"],
+                      "lo": q["bounds"][0], "hi": q["bounds"][1], "stderr": q["stderr"],
+                      "ci95_lo": q["ci95"][0], "ci95_hi": q["ci95"][1]} for q in parameters])
+
+
 def baseline_findings(d: Mapping[str, Any]) -> list[str]:
     """:func:`hmt_mj.diagnosis.calibrate.findings` of a fit's plain-data result."""
-    rows = [{"parameter": k, "value": x, "unit": u, "lo": b[0], "hi": b[1], "stderr": se,
-             "ci95_lo": ci[0], "ci95_hi": ci[1]}
-            for k, x, u, b, se, ci in zip(d["keys"], d["x"], d["units"], d["bounds"],
-                                          d["stderr"], d["ci95"], strict=True)]
-    return findings(rows)
+    return _findings_of(_parameters(d))
 
 
 def _summary(accepted: Sequence[str], steps: Sequence[Step],

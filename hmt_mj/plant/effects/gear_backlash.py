@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 from typing import Any, ClassVar
 
-from hmt_mj.params import DrivelineComplianceParams, GearBacklashParams
+from hmt_mj.params import GearBacklashParams
 from hmt_mj.plant.effects import Effect, register
 from hmt_mj.plant.effects._coupling import SpringCoupling, add_tendon, both_enabled, series
 
@@ -69,11 +69,11 @@ class GearBacklash(Effect):
         jv = plant.params.vehicle.inertia_at_output_kgm2
         self._c = 2.0 * self.p.contact_damping_ratio * math.sqrt(
             self.p.contact_stiffness_nm_rad * jv)
-        if both_enabled(plant.params):  # the shaft's damper in series with the contact's
-            shaft = plant.params.effects["driveline_compliance"]
-            self._c = series(self._c, DrivelineComplianceParams(**{
-                k: v for k, v in shaft.items() if k != "enabled"}).damping_nm_s_rad(jv))
         self._t = self.coupling.tendon
+        if both_enabled(plant.params):
+            # the shaft's damper, which the compliance built into the tendon, in series with
+            # the contact's
+            self._c = series(self._c, float(plant.model.tendon_damping[self._t]))
         # memoryviews: items read as plain floats (the dead band is fixed during the run)
         self._ls = memoryview(plant.model.tendon_lengthspring[self._t])
         self._len = memoryview(plant.data.ten_length)
