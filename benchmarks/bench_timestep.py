@@ -124,7 +124,8 @@ def cli_json(args: list[str]) -> tuple[Any, float]:
 
 def params_file(tmp: Path, dt: float) -> Path:
     f = tmp / f"dt_{dt:g}.toml"
-    f.write_text(f"[sim]\ndt_s = {dt!r}\n", encoding="utf-8")
+    # both steps: the closed-loop runs step at dt_s, the replays at replay_dt_s
+    f.write_text(f"[sim]\ndt_s = {dt!r}\nreplay_dt_s = {dt!r}\n", encoding="utf-8")
     return f
 
 

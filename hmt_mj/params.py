@@ -115,6 +115,13 @@ class SimParams(ParamsBase):
         "largest divisor of the 1 ms plant period that keeps every shift metric within 0.5 % "
         "of dt = 1e-4 and every constraint bound of the tests; 2e-4 moves three slip-energy/"
         "jerk metrics by 0.6-0.7 % and the gear-ratio error past 1e-6", "s", lo=1e-6, hi=1e-2)
+    replay_dt_s: float = sourced(
+        2.5e-4, "chosen by convergence (docs/timestep.md, benchmarks/bench_timestep.py): the "
+        "timestep of bench replays (hmt-mj replay, calibrate, diagnose), the largest divisor "
+        "of the 1 ms plant period that keeps every channel's replay residual RMS on the "
+        "../shared/bench runs within 2 % of dt = 1e-4 (1.64 %; 5e-4 moves it 3.6 %); the "
+        "declared calibration of bench-cases/none moves by at most 0.22 of a 95 % half-"
+        "interval against dt_s = 1.25e-4", "s", lo=1e-6, hi=1e-2)
     noslip_iterations: int = sourced(
         5, "measured: without the noslip pass a locked clutch creeps at (1-dmax)·A·T·dt, "
         "1.9e-4 rad/s at 150 N·m and dt 2e-4; with 5 iterations it creeps < 1e-6 rad/s "

@@ -66,10 +66,13 @@ leakage coefficient's from 2 % to 5 %: the fits of μ that leave out the no-dela
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import math
+import multiprocessing as mp
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -290,14 +293,21 @@ class Objective:
         ``(run index, channel) -> σ`` weights (default: from the starting model).
     enable : sequence of str
         Effects switched on (even when none of their parameters is free).
+    workers : int
+        Processes for the independent replays of a finite-difference Jacobian
+        (:meth:`residuals_u`; 1: in-process). Forked, so only where ``fork`` exists; never
+        from inside a worker.
     """
 
     def __init__(self, runs: Sequence[MeasuredRun], base: Params,
                  free: Sequence[FreeParameter], *, channels: Sequence[str] | None = None,
                  sigma: Mapping[tuple[int, str], float] | None = None,
-                 enable: Sequence[str] = ()) -> None:
+                 enable: Sequence[str] = (), workers: int = 1) -> None:
         if not runs:
             raise InputError("calibrate: runs: need at least one measured run")
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise InputError(f"calibrate: workers: a whole number >= 1, got {workers!r}")
+        self.workers = workers
         self.runs = list(runs)
         self.base = base
         self.free = tuple(free)
@@ -312,7 +322,9 @@ class Objective:
         self.n_sims = 0
         self.trace: list[float] = []
         self.sim_wall_s = 0.0
-        self._cache: dict[tuple[float, ...], tuple[np.ndarray, list[RunResult]]] = {}
+        self._cache: dict[tuple[float, ...], np.ndarray] = {}  # raw residual by point
+        self._results: dict[tuple[float, ...], list[RunResult]] = {}  # replays by point
+        self._pool: ProcessPoolExecutor | None = None  # open inside parallel()
         names = sorted({c for cs in self.channels for c in cs},
                        key=lambda c: OUTPUT_CHANNELS.index(c))
         runs_idx, chan_idx, ts = [], [], []
@@ -351,35 +363,138 @@ class Objective:
 
     def simulate(self, x: Sequence[float]) -> list[RunResult]:
         """The replays of every run at ``x``."""
-        return self._eval(x)[1]
+        key = tuple(float(v) for v in x)
+        if key not in self._results:
+            self._simulate(key)
+        return self._results[key]
 
     def raw_residual(self, x: Sequence[float]) -> np.ndarray:
-        """``measured − model`` of every selected run, channel and sample (SI), unweighted."""
-        return self._eval(x)[0]
+        """``measured − model`` of every selected run, channel and sample (SI), unweighted.
 
-    def _eval(self, x: Sequence[float]) -> tuple[np.ndarray, list[RunResult]]:
+        Inside :meth:`parallel`, the runs of a several-run objective are replayed in the pool.
+        """
         key = tuple(float(v) for v in x)
-        hit = self._cache.get(key)
-        if hit is not None:
-            return hit
+        if key not in self._cache:
+            if self._pool is not None and len(self.runs) > 1:
+                raw = self._pooled([key])[0]
+                if raw is None:
+                    raise SimulationError(f"calibrate: a replay at {key} failed (MuJoCo "
+                                          "warned or reset)")
+            else:
+                self._simulate(key)
+        return self._cache[key]
+
+    def _simulate(self, key: tuple[float, ...]) -> None:
         p = self.params_at(key)
         t0 = time.perf_counter()
         results = [replay(r, p) for r in self.runs]
         self.sim_wall_s += time.perf_counter() - t0
         self.n_sims += len(self.runs)
+        self._store(key, self._raw_of(results), results)
+
+    def _raw_of(self, results: Sequence[RunResult]) -> np.ndarray:
         parts = []
         for r, res, cs in zip(self.runs, results, self.channels, strict=True):
             for c in cs:
                 parts.append(np.asarray(r[c]) - np.asarray(res[c]))
-        raw = np.concatenate(parts)
+        return np.concatenate(parts)
+
+    def _store(self, key: tuple[float, ...], raw: np.ndarray,
+               results: list[RunResult] | None) -> None:
         if len(self._cache) > 64:
             self._cache.clear()
-        self._cache[key] = (raw, results)
-        return raw, results
+            self._results.clear()
+        self._cache[key] = raw
+        if results is not None:
+            self._results[key] = results
 
     def residual(self, x: Sequence[float]) -> np.ndarray:
         """The weighted residual vector at physical values ``x``."""
         return self.raw_residual(x) * self.weight
+
+    @contextlib.contextmanager
+    def parallel(self) -> Iterator[Objective]:
+        """Replay in a forked pool of ``workers`` processes while inside.
+
+        Every (point, run) replay is a task: the columns of a finite-difference Jacobian
+        (:meth:`residuals_u`) and the runs of one point. The workers are forked from this
+        process with this objective (runs and parameters are not picklable); the points travel
+        as tuples of floats, the residuals back as arrays. Serial (no pool) with ``workers``
+        1, without ``fork``, inside a worker, or while another objective's pool is open.
+        """
+        global _POOL_OBJ
+        if self.workers <= 1 or not _can_fork() or _POOL_OBJ is not None:
+            yield self
+            return
+        _POOL_OBJ = self
+        self._pool = ProcessPoolExecutor(max_workers=self.workers,
+                                         mp_context=mp.get_context("fork"))
+        try:
+            yield self
+        finally:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+            _POOL_OBJ = None
+
+    def _pooled(self, keys: Sequence[tuple[float, ...]]) -> list[np.ndarray | None]:
+        """Raw residuals of the points ``keys`` from the pool (None where a replay failed)."""
+        assert self._pool is not None
+        tasks = [(key, j) for key in keys for j in range(len(self.runs))]
+        t0 = time.perf_counter()
+        parts = list(self._pool.map(_replay_part, tasks))
+        self.sim_wall_s += time.perf_counter() - t0
+        self.n_sims += len(tasks)
+        n = len(self.runs)
+        out: list[np.ndarray | None] = []
+        for k, key in enumerate(keys):
+            got = parts[k * n:(k + 1) * n]
+            if any(g is None for g in got):
+                out.append(None)
+                continue
+            raw = np.concatenate([g for g in got if g is not None])
+            self._store(key, raw, None)
+            out.append(raw)
+        return out
+
+    def residuals(self, xs: Sequence[Sequence[float]]) -> list[np.ndarray | None]:
+        """Weighted residuals at several independent points ``xs`` (physical values).
+
+        None where a replay failed. Inside :meth:`parallel` the replays run in the pool.
+        """
+        keys = [tuple(float(v) for v in x) for x in xs]
+        failed: set[tuple[float, ...]] = set()
+        if self._pool is not None:
+            todo = list(dict.fromkeys(k for k in keys if k not in self._cache))
+            if todo:
+                failed = {k for k, raw in zip(todo, self._pooled(todo), strict=True)
+                          if raw is None}
+        out: list[np.ndarray | None] = []
+        for k in keys:
+            try:
+                out.append(None if k in failed else self.residual(k))
+            except SimulationError:
+                out.append(None)
+        return out
+
+    def residuals_u(self, us: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """:meth:`residual_u` at several independent points (a Jacobian's columns).
+
+        Inside :meth:`parallel` their replays run in the pool; the counts, the cost trace and
+        the cache are kept as if the points had been evaluated here, in order.
+        """
+        us = [np.asarray(u, dtype=float) for u in us]
+        if self._pool is None:
+            return [self.residual_u(u) for u in us]
+        xs = [tuple(f.to_x(float(v)) for f, v in zip(self.free, u, strict=True)) for u in us]
+        new = {x for x in xs if x not in self._cache}
+        out = []
+        for x, r in zip(xs, self.residuals(xs), strict=True):
+            r = r if r is not None else np.full(self.weight.size, 1e3)
+            if x in new:  # a cached point is not a new evaluation
+                new.discard(x)
+                self.trace.append(float(np.dot(r, r)))
+            out.append(r)
+        return out
 
     def residual_u(self, u: np.ndarray) -> np.ndarray:
         """The weighted residual at solver coordinates ``u`` (records the cost trace)."""
@@ -389,7 +504,8 @@ class Objective:
             r = self.residual(x)
         except SimulationError:
             r = np.full(self.weight.size, 1e3)
-            self.n_sims += len(self.runs)
+            if self.n_sims == n0:  # (a pooled evaluation has counted its replays)
+                self.n_sims += len(self.runs)
         if self.n_sims != n0:  # a cached point is not a new evaluation
             self.trace.append(float(np.dot(r, r)))
         return r
@@ -403,6 +519,28 @@ class Objective:
                 sel = (self.layout.run == k) & (self.layout.chan == self.layout.channel.index(c))
                 taus.append(integrated_time(r[sel]))
         return float(np.median(taus)) if taus else 1.0
+
+
+_POOL_OBJ: Objective | None = None
+"""The objective whose pool is open (:meth:`Objective.parallel`); its forked workers read it."""
+
+
+def _can_fork() -> bool:
+    """Whether a pool can fork here: ``fork`` exists and this is not already a worker."""
+    return "fork" in mp.get_all_start_methods() and mp.parent_process() is None
+
+
+def _replay_part(task: tuple[tuple[float, ...], int]) -> np.ndarray | None:
+    """Worker: the raw residual of run ``j`` at point ``x`` (None if the replay failed)."""
+    obj = _POOL_OBJ
+    assert obj is not None, "a pool worker without its objective"
+    x, j = task
+    run = obj.runs[j]
+    try:
+        res = replay(run, obj.params_at(x))
+    except SimulationError:
+        return None
+    return np.concatenate([np.asarray(run[c]) - np.asarray(res[c]) for c in obj.channels[j]])
 
 
 # --------------------------------------------------------------------------------------------
@@ -691,11 +829,15 @@ def fd_jacobian(obj: Objective, u: np.ndarray, step: float,
     r0 = obj.residual(x)  # cached: the solver has just evaluated it
     cols = list(range(u.size)) if columns is None else list(columns)
     jac = np.empty((r0.size, len(cols)))
-    for j, i in enumerate(cols):
-        h = step if u[i] + step <= 1.0 else -step
+    vs = []
+    for i in cols:
         v = u.copy()
-        v[i] += h
-        jac[:, j] = (obj.residual_u(v) - r0) / (v[i] - u[i])
+        v[i] += step if u[i] + step <= 1.0 else -step
+        vs.append(v)
+    many = getattr(obj, "residuals_u", None)  # several points at once (Objective.parallel)
+    rs = many(vs) if many is not None else [obj.residual_u(v) for v in vs]
+    for j, (i, v, r) in enumerate(zip(cols, vs, rs, strict=True)):
+        jac[:, j] = (r - r0) / (v[i] - u[i])
     return jac
 
 
@@ -705,7 +847,7 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
               max_nfev: int = 8, diff_step: float = 0.02, ftol: float = 1e-3,
               search_evals: int = 24, search_step: float = 0.02,
               search_keys: Sequence[str] | None = None,
-              objective: Objective | None = None,
+              objective: Objective | None = None, workers: int = 1,
               callback: Callable[[str], None] | None = None) -> CalibrationResult:
     """Fit free parameters to measured runs by bounded least squares on replays.
 
@@ -743,7 +885,9 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
     search_keys : sequence of str, optional
         Only these free parameters are searched, in this order (default: all).
     objective : Objective, optional
-        A prepared objective (its runs, weights and free parameters are used).
+        A prepared objective (its runs, weights, free parameters and workers are used).
+    workers : int
+        Processes for the finite-difference Jacobian's replays (:class:`Objective`).
     callback : callable, optional
         Called with a progress line after the fit.
 
@@ -761,8 +905,23 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
     p0 = params if params is not None else Params()
     if objective is None:
         fps = tuple(f if isinstance(f, FreeParameter) else free_parameter(p0, f) for f in free)
-        objective = Objective(runs_l, p0, fps, channels=channels, sigma=sigma, enable=enable)
+        objective = Objective(runs_l, p0, fps, channels=channels, sigma=sigma, enable=enable,
+                              workers=workers)
     obj = objective
+    # the Jacobians' replays in a pool of obj.workers (an objective without one: in-process)
+    parallel = getattr(obj, "parallel", None)
+    with parallel() if parallel is not None else contextlib.nullcontext():
+        out = _calibrate(obj, search_evals, search_step, search_keys, diff_step, ftol, max_nfev,
+                         t_wall)
+    if callback is not None:
+        callback(f"calibrate: cost {out.cost0:.4g} -> {out.cost:.4g} in {obj.n_sims} replays")
+    return out
+
+
+def _calibrate(obj: Objective, search_evals: int, search_step: float,
+               search_keys: Sequence[str] | None, diff_step: float, ftol: float,
+               max_nfev: int, t_wall: float) -> CalibrationResult:
+    """The fit of :func:`calibrate` on its prepared objective."""
     fps = obj.free
     x0 = np.array([f.start for f in fps])
     n0 = obj.n_sims
@@ -826,6 +985,4 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
         cost_trace=tuple(obj.trace), n_residuals=int(res.size), tau=tau, n_sims=obj.n_sims,
         wall_s=time.perf_counter() - t_wall, status=status, message=message, residual=_ro(res),
         jac=_ro(jac))
-    if callback is not None:
-        callback(f"calibrate: cost {cost0:.4g} -> {out.cost:.4g} in {obj.n_sims} replays")
     return out

@@ -11,13 +11,15 @@ Procedure (``docs/diagnosis.md`` explains the choices):
    one more per effect parameter (its finite-difference Jacobian) give, with the baseline's own
    Jacobian for the declared parameters, a linearised bounded least-squares fit of all of them
    together; one replay at that fit's step checks it. A candidate whose predicted and checked
-   in-sample gains over the baseline's cost both stay below :data:`SCREEN_MIN_GAIN` (half the
-   held-out gain the rule asks) is not fitted in full. The screen costs ``2 + k_effect``
-   replays of each run, a full fit ``search + nfev·(k + 1)`` (k ≈ 10).
+   in-sample gains over the baseline's cost both stay below :func:`screen_min_gain` (half the
+   held-out gain the rule asks, or half the in-sample gain its ΔBIC threshold needs with the
+   effect's parameters, whichever is larger) is not fitted in full. The screen costs
+   ``2 + k_effect`` replays of each run, a full fit ``search + nfev·(k + 1)`` (k ≈ 10).
 4. **Candidates.** Every candidate that passed the screen is switched on and its key
    parameters (:func:`candidate_parameters`) are fitted together with the declared ones,
    starting from the best of the baseline optimum, the nominal values and the screen's step.
-   Screen and fits run in a process pool (2 workers).
+   Screen and fits run in a process pool (2 workers); the baseline's and the refits'
+   finite-difference Jacobians spread their replays over the same number of processes.
 5. **Cross-validation.** The samples are split in alternating time blocks (``block_s``, 0.1 s)
    into two folds. For each model and fold, the parameters are re-estimated on the other fold
    only, by one Gauss–Newton step from the full-data optimum (with the Jacobian already at
@@ -90,6 +92,7 @@ __all__ = [
     "RULE",
     "SCREEN_MIN_GAIN",
     "SCREEN_TOP",
+    "screen_min_gain",
     "Candidate",
     "Diagnosis",
     "Step",
@@ -142,6 +145,21 @@ the true effect was among them (it is then ranked and accepted)."""
 SCREEN_MIN_GAIN = 0.025
 """In-sample gain over the baseline's cost a candidate's screen must predict (or its checked
 step reach) to be fitted in full: half the held-out gain :data:`RULE` asks."""
+
+
+def screen_min_gain(k: int, m_eff: float) -> float:
+    """In-sample gain a screen must reach for a candidate with ``k`` effect parameters.
+
+    Half of each gain the rule asks: :data:`SCREEN_MIN_GAIN` (half the held-out gain), and half
+    the in-sample gain at which ``ΔBIC = m_eff·ln(1 − g) + k·ln(m_eff)`` reaches
+    ``RULE["max_delta_bic"]``, ``g_bic = 1 − exp((ΔBIC_max − k·ln m_eff)/m_eff)``. On a short
+    single run (m_eff ≈ 70) that is 9 % for one parameter and 14 % for three: a fit that cannot
+    reach the BIC threshold is not paid for; on three runs (m_eff ≈ 200–400) the held-out term
+    decides.
+    """
+    g_bic = 1.0 - math.exp((RULE["max_delta_bic"] - k * math.log(max(m_eff, 1.0)))
+                           / max(m_eff, 1.0))
+    return max(SCREEN_MIN_GAIN, 0.5 * g_bic)
 
 
 def candidate_parameters(name: str, params: Params) -> list[FreeParameter]:
@@ -205,10 +223,10 @@ def _heldout(obj: Objective, cal: CalibrationResult,
     Also returns every element's held-out squared residual (each element is held out in
     exactly one fold), which the stability check resamples.
     """
-    out = []
     h = np.full(folds.size, np.inf)
     lo = np.array([f.lo for f in cal.free])
     hi = np.array([f.hi for f in cal.free])
+    xs = []
     for f in (0, 1):
         train = folds != f
         if cal.jac.shape[1]:
@@ -222,9 +240,10 @@ def _heldout(obj: Objective, cal: CalibrationResult,
             x_f = np.clip(np.asarray(cal.x) + step, lo, hi)
         else:
             x_f = np.asarray(cal.x)
-        try:
-            res = obj.residual(x_f)
-        except SimulationError:
+        xs.append(x_f)
+    out = []
+    for f, res in zip((0, 1), obj.residuals(xs), strict=True):  # the two folds together
+        if res is None:
             out.append(math.inf)
             continue
         h[folds == f] = res[folds == f] ** 2
@@ -294,7 +313,7 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
     out: dict[str, Any] = {"name": name, "ok": False}
     try:
         obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
-                        enable=enable)
+                        enable=enable, workers=ctx["workers"])
         if name is not None:
             # the declared parameters start where the baseline ended, unless their nominal
             # values fit better with the effect in: the baseline's optimum may have moved a
@@ -306,26 +325,31 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
                       np.array([x_nom.get(f.key, f.start) for f in free])]
             if x_screen is not None:
                 starts.append(np.array([x_screen.get(f.key, f.start) for f in free]))
-            costs = [float(r @ r) for r in (obj.residual(x) for x in starts)]
+            with obj.parallel():
+                costs = [float(r @ r) if r is not None else math.inf
+                         for r in obj.residuals(starts)]
+            if not math.isfinite(costs[0]):
+                raise SimulationError(f"the start of {name} failed to replay")
             best = int(np.argmin(costs))
             if best:
                 free = [dataclasses.replace(f, start=float(v))
                         for f, v in zip(free, starts[best], strict=True)]
                 n_sims = obj.n_sims
                 obj = Objective(ctx["runs"], base, free, channels=ctx["channels"],
-                                sigma=ctx["sigma"], enable=enable)
+                                sigma=ctx["sigma"], enable=enable, workers=ctx["workers"])
                 obj.n_sims += n_sims  # the start evaluations are counted
         # the compass search: every free parameter, a candidate's own ones first (the declared
         # ones start at the baseline's optimum, which may have compensated for the effect)
         keys = sorted((f.key for f in free), key=lambda k: not k.startswith("effects."))
-        cal = calibrate(ctx["runs"], free, base, objective=obj, max_nfev=ctx["max_nfev"],
-                        diff_step=ctx["diff_step"], search_evals=ctx["search_evals"],
-                        search_keys=keys)
+        with obj.parallel():  # in the main process: the replays in a pool (Objective.workers)
+            cal = calibrate(ctx["runs"], free, base, objective=obj, max_nfev=ctx["max_nfev"],
+                            diff_step=ctx["diff_step"], search_evals=ctx["search_evals"],
+                            search_keys=keys)
+            folds = _folds(obj, ctx["block_s"])
+            held, h_el = _heldout(obj, cal, folds)
         if name is None:  # the screen linearises around the baseline optimum
             ctx["base_jac_u"] = cal.jac_u()
             ctx["base_cost"] = cal.cost
-        folds = _folds(obj, ctx["block_s"])
-        held, h_el = _heldout(obj, cal, folds)
         blk = _blocks(obj, ctx["block_s"])
         nb, nch = int(blk.max()) + 1, len(obj.layout.channel)
         fit_blocks = np.bincount(blk * nch + obj.layout.chan, weights=cal.residual ** 2,
@@ -410,6 +434,7 @@ def _screen(name: str) -> dict[str, Any]:
         checked = 1.0 - s_best / s_base
         x1 = {f.key: f.to_x(float(v)) for f, v in zip(free, u_best, strict=True)}
         out.update(ok=True, predicted=pred, checked=checked, gain=max(pred, checked),
+                   k=len(own),
                    start_gain=1.0 - float(r0 @ r0) / s_base,
                    x=x1 if s_best < float(r0 @ r0) else None, n_sims=obj.n_sims)
     except (SimulationError, InputError, ValueError, np.linalg.LinAlgError) as exc:
@@ -815,6 +840,12 @@ def fit_channels(runs: Sequence[MeasuredRun],
     return [c for c in OUTPUT_CHANNELS if c in chosen and all(r.has(c) for r in runs)]
 
 
+def _shutdown(pool: ProcessPoolExecutor | None) -> None:
+    """Shut ``pool`` down (if any); returns None, for ``pool = _shutdown(pool)``."""
+    if pool is not None:
+        pool.shutdown()
+
+
 def _pool(workers: int) -> ProcessPoolExecutor | None:
     if workers <= 1 or "fork" not in mp.get_all_start_methods():
         return None
@@ -842,7 +873,8 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     channels : sequence of str, optional
         Output channels to fit and score (default: the informative ones of the first run).
     workers : int
-        Processes for the candidate loop (1: in-process).
+        Processes for the candidate loop and for the replays of the baseline's Jacobians
+        (1: in-process).
     max_nfev : int
         Solver evaluations per fit (each costs ``k + 1`` replays).
     diff_step : float
@@ -1058,7 +1090,8 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
         else:
             screens = list(pool.map(_screen, cands))
         for sc in screens:
-            sc["passed"] = bool(sc["ok"] and sc["gain"] >= SCREEN_MIN_GAIN)
+            sc["min_gain"] = screen_min_gain(int(sc.get("k", 0)), m_eff)
+            sc["passed"] = bool(sc["ok"] and sc["gain"] >= sc["min_gain"])
             say(f"step {step + 1}: screen {sc['name']}: start "
                 f"{100 * sc.get('start_gain', math.nan):.1f} %, predicted "
                 f"{100 * sc['predicted']:.1f} %, checked {100 * sc['checked']:.1f} % "
@@ -1071,13 +1104,13 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
             sc["below_top"] = True
         to_fit = [sc["name"] for sc in screens if sc["passed"]]
         x_scr = [sc.get("x") for sc in screens if sc["passed"]]
-        if pool is None:
-            raw_fit = [_fit_model(c, x) for c, x in zip(to_fit, x_scr, strict=True)]
-        else:
+        if pool is not None and len(to_fit) > 1:
             raw_fit = list(pool.map(_fit_model, to_fit, x_scr))
+        else:  # one fit: here, its replays spread over the workers (Objective.parallel)
+            pool = _shutdown(pool)
+            raw_fit = [_fit_model(c, x) for c, x in zip(to_fit, x_scr, strict=True)]
     finally:
-        if pool is not None:
-            pool.shutdown()
+        _shutdown(pool)
     fitted = dict(zip(to_fit, raw_fit, strict=True))
     scored = []
     for c, sc in zip(cands, screens, strict=True):
@@ -1090,7 +1123,7 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
                 f"{SCREEN_TOP} best of the step" if sc.get("below_top") else
                 f"screened out: the linearised fit predicts an in-sample gain of "
                 f"{100 * sc['predicted']:.1f} % and its step reaches {100 * sc['checked']:.1f} "
-                f"% < {100 * SCREEN_MIN_GAIN:.1f} %")
+                f"% < {100 * sc['min_gain']:.1f} % (half the gains the rule asks)")
             cand = Candidate(name=c, parameters=[], cost=math.nan, heldout=math.nan,
                              gain_cv=math.nan, aic=math.nan, bic=math.nan, delta_bic=math.nan,
                              output_gain=math.nan, outputs=outs, errors=[], ok=sc["ok"],

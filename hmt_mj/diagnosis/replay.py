@@ -60,6 +60,7 @@ __all__ = [
     "initial_state",
     "rig_params",
     "replay",
+    "replay_params",
     "resample",
     "smooth_speed",
 ]
@@ -254,6 +255,29 @@ A shorter run would drive the model's speed loop with raw sensor noise (0.5 r/mi
 ±20 N·m, module docstring), so its residual would measure that noise, not the model."""
 
 
+def replay_params(params: Params) -> Params:
+    """``params`` stepped at the replay timestep: ``sim.dt_s`` set to ``sim.replay_dt_s``.
+
+    A replay is judged by its residual against a bench, whose noise and model error are far
+    above the discretisation error of the replay step (docs/timestep.md); the closed-loop runs
+    whose shift metrics are compared at 0.5 % keep the finer ``sim.dt_s``.
+
+    Raises
+    ------
+    InputError
+        If ``sim.replay_dt_s`` does not divide the plant period ``sim.plant_dt_s``.
+    """
+    s = params.sim
+    if s.replay_dt_s == s.dt_s:
+        return params
+    n = s.plant_dt_s / s.replay_dt_s
+    if abs(n - round(n)) > 1e-9 * n:
+        raise InputError(f"sim.replay_dt_s: {s.replay_dt_s} s does not divide the plant period "
+                         f"sim.plant_dt_s = {s.plant_dt_s} s (a replay steps MuJoCo a whole "
+                         "number of times per plant period)")
+    return params.replace({"sim": {"dt_s": s.replay_dt_s}}, origin="sim.replay_dt_s")
+
+
 def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
            apply_rig: bool = True, name: str | None = None,
            settle_s: float = SETTLE_S) -> RunResult:
@@ -265,9 +289,10 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
         The measured run (its inputs and declared initial state are used).
     params : Params, optional
         The model's parameters (default: the nominal set). Effects switched on in it apply.
+        MuJoCo steps at ``sim.replay_dt_s`` (:func:`replay_params`), not ``sim.dt_s``.
     hm : HmtModel, optional
-        A compiled model of exactly these parameters (saves the build; must not be shared by
-        concurrent runs).
+        A compiled model of exactly these parameters at the replay timestep (saves the build;
+        must not be shared by concurrent runs).
     apply_rig : bool
         Whether to apply the rig's declared values (:func:`rig_params`).
     name : str, optional
@@ -300,7 +325,7 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
                          f"at least MIN_REPLAY_SAMPLES = {MIN_REPLAY_SAMPLES} are needed "
                          "(smooth_speed cannot low-pass filter a shorter input speed, and the "
                          "model's speed loop would replay its sensor noise)")
-    p = params if params is not None else Params()
+    p = replay_params(params if params is not None else Params())
     if apply_rig:
         p = rig_params(run, p)
     init = initial_state(run)

@@ -40,11 +40,25 @@ OUTPUTS = ("istroke", "p_cl1_pa", "p_cl2_pa", "p_cl3_pa", "p_cl4_pa", "p_for_pa"
            "p_line_pa", "p_hsu_pa", "tq_out_nm", "w_out_rad_s", "tq_in_nm", "w_motor_rad_s")
 
 
+def at_replay_step(p: Params) -> Params:
+    """``p`` simulated at the replay timestep ``sim.replay_dt_s``.
+
+    A "measured" rig steps MuJoCo as finely as the replays that are compared with it, so that
+    the only difference between the rig and the model is the one a test puts there (an effect,
+    a parameter deviation, noise). At 1.25e-4 s against a 2.5e-4 s replay, the discretisation
+    alone adds 0.7 N·m RMS to the output torque of a 100 N·m sub-shift (2.0 → 2.7 N·m, against
+    the 0.5 N·m noise); what the replay step costs against a real plant is measured on the
+    independent bench (docs/timestep.md).
+    """
+    return p.replace({"sim": {"dt_s": p.sim.replay_dt_s}})
+
+
 def deviated(p: Params, factors: Mapping[str, Mapping[str, float]] = DEVIATIONS) -> Params:
-    """``p`` with its declared parameters multiplied by ``factors``."""
+    """``p`` with its declared parameters multiplied by ``factors``, at the replay step
+    (:func:`at_replay_step`)."""
     over = {sec: {k: getattr(getattr(p, sec), k) * f for k, f in vals.items()}
             for sec, vals in factors.items()}
-    return p.replace(over)
+    return at_replay_step(p.replace(over))
 
 
 def _noise(name: str) -> float:

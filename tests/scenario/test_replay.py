@@ -28,7 +28,7 @@ def nominal_run():
     """A synthetic sub-shift of the nominal rig (no deviations, no effect), with noise."""
     from hmt_mj.experiments.scenarios import run_subshift
 
-    r = run_subshift(Params(), "nominal", load_nm=100.0)
+    r = run_subshift(synthetic.at_replay_step(Params()), "nominal", load_nm=100.0)
     return synthetic.to_measured(r, "nominal", seed=1, t_start_s=0.3, t_end_s=1.4)
 
 
@@ -142,7 +142,8 @@ def test_calibration_recovers_perturbed_declared_parameters():
     from hmt_mj.experiments.scenarios import run_subshift
 
     mu, fill = 0.108, Params().clutch.fill_time_s * 0.94
-    truth = Params().replace({"clutch": {"mu": mu, "fill_time_s": fill}})
+    truth = synthetic.at_replay_step(Params().replace({"clutch": {"mu": mu,
+                                                                   "fill_time_s": fill}}))
     run = synthetic.to_measured(run_subshift(truth, "cal"), "cal", seed=3, t_start_s=0.3,
                                 t_end_s=1.4)
     keys = ["clutch.mu", "clutch.fill_time_s"]
