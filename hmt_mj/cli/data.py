@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from hmt_mj.analysis.bench_shifts import shift_agreement
 from hmt_mj.analysis.identify import identify_mpi
 from hmt_mj.cli.options import add_json_arg
 from hmt_mj.cli.output import dump_json, print_kv, print_table
@@ -97,6 +98,19 @@ def cmd_replay(args: Any) -> int:
         if not args.json:
             print_table(error_rows(errs), title=f"replay of {run.name} ({wall:.2f} s); "
                         "r = measured - model, nrms = rms / span of measured")
+        if args.shift_quality:
+            agree = shift_agreement(run, res, p)
+            out[run.name]["shift_quality"] = [a.to_dict() for a in agree]
+            if not args.json:
+                print_table([a.row() for a in agree],
+                            title=f"shift quality of {run.name}, measured and replayed "
+                                  "(both estimated from the bench's channels; tolerances "
+                                  "0.05, 10 ms, 15 %)")
+                for a in agree:
+                    for f in a.failures:
+                        print(f"finding: {a.label}: {f}")
+                if not agree:
+                    print(f"{run.name}: no sub-shift in the run")
     if args.json:
         dump_json(out if len(out) > 1 else next(iter(out.values())))
     return 0
@@ -161,6 +175,9 @@ def add_parsers(sub: Any) -> None:
     sp.add_argument("run", nargs="+", help="measured run(s) (CSV/Parquet/MF4 + JSON)")
     sp.add_argument("--params", metavar="FILE.toml", help="parameter overrides")
     sp.add_argument("--json", action="store_true", help="print the result as JSON")
+    sp.add_argument("--shift-quality", action="store_true",
+                    help="also score every sub-shift, measured against replayed (minimum "
+                         "torque ratio, duration, peak-to-peak; docs/shift-quality.md)")
     sp.set_defaults(func=cmd_replay)
     sp = sub.add_parser("diagnose", help="find which effect of the library explains "
                                "the residual; write a report")

@@ -16,7 +16,9 @@ from pathlib import Path
 
 import pytest
 
+from hmt_mj.analysis.bench_shifts import shift_agreement
 from hmt_mj.diagnosis.diagnose import diagnose
+from hmt_mj.diagnosis.replay import replay
 from hmt_mj.io.measurement.readers import load_run
 from hmt_mj.params import Params
 from hmt_mj.units import BAR_TO_PA, RPM_TO_RAD_S
@@ -151,3 +153,24 @@ def test_residual_of_the_plant_without_effects(diagnosed):
         # the torques, the channels the losses and the clutch act on, improve on every run
         for ch in ("tq_in_nm", "tq_out_nm"):
             assert after[ch] < before[ch], (name, ch)
+
+
+@pytest.mark.slow
+def test_shift_quality_of_the_calibrated_model(diagnosed, bench_cases_dir: Path):
+    """issue 14 point 5: the model a TCU is tuned on (the declared calibration of the three
+    sub-shift runs of bench-cases/none, nothing accepted) reproduces every measured shift —
+    the three sub-shifts it was fitted to and the launch's 1→2 and 2→3, which it was not —
+    within TOLERANCES: minimum torque ratio ±0.05, duration ±10 ms, peak-to-peak ±15 %
+    (measured: ≤ 0.022, ≤ 2 ms, −3 … +12 %: the model's kiss jolt is about 10 % larger than the
+    bench's on four of the five shifts, docs/shift-quality.md)."""
+    d = diagnosed("none")
+    assert d.accepted == ()
+    p = d.params_after
+    launch = load_run(bench_cases_dir / "none" / "launch-15kph.json")
+    pairs = [*zip(d.measured, d.results_after, strict=True), (launch, replay(launch, p))]
+    labels = []
+    for run, res in pairs:
+        for a in shift_agreement(run, res, p):
+            assert a.ok, (run.name, a.label, a.failures)
+            labels.append(f"{run.name} {a.label}")
+    assert len(labels) == 5, labels  # three sub-shifts and the launch's two
