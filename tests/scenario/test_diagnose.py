@@ -22,8 +22,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import synthetic  # noqa: E402
 
+from hmt_mj.analysis.bench_shifts import shift_agreement  # noqa: E402
 from hmt_mj.cli.data import add_parsers, cmd_diagnose, cmd_replay  # noqa: E402
 from hmt_mj.diagnosis.diagnose import diagnose  # noqa: E402
+from hmt_mj.diagnosis.replay import replay  # noqa: E402
 from hmt_mj.diagnosis.report import write_params_toml, write_report  # noqa: E402
 from hmt_mj.params import Params, load_params  # noqa: E402
 from hmt_mj.plant.effects import effect_class, names  # noqa: E402
@@ -162,6 +164,13 @@ def test_bench_runs_carry_line_sag(bench_dir: Path, tmp_path: Path):
     before = {r["channel"]: r for r in d.channel_table() if r["run"] == runs[0].name}
     # PHYSICS.md §5 item 1: the sag is a p_line residual; the accepted model reduces it
     assert before["p_line_pa"]["rms_after"] < 0.7 * before["p_line_pa"]["rms_before"]
+    # issue 14 point 5, the loop closed: the nominal model misses the bench's shift quality
+    # (test_bench_shifts.py); the diagnosed one reproduces every shift within the tolerances,
+    # on the runs it was fitted to and on the 300 N·m sub-shift and the launch it was not
+    for n in ("subshift-12-100nm", "subshift-12-nodelay", "subshift-12-300nm", "launch-15kph"):
+        run = load_run(bench_dir / f"{n}.json")
+        for a in shift_agreement(run, replay(run, p), p):
+            assert a.ok, (n, a.label, a.failures)
 
 
 def test_params_toml_round_trip(tmp_path: Path):
