@@ -403,6 +403,7 @@ class LaunchTcu:
         w_in = max(obs.w_in_rad_s, 1.0)
         v_target = obs.v_target_kmh
         v_now = self._vehicle.speed_kmh(obs.w_out_rad_s)
+        self._before_sequence(t_s, obs)
         for ev in seq.update(t_s, self._cmd.valves, self.period_s):
             self.events.append({"t_s": t_s, "kind": ev, "text": ev.replace("_", " ")})
         if seq.state == DRIVE:
@@ -426,7 +427,7 @@ class LaunchTcu:
                 # The kiss is seen on the on-coming pressure, not assumed from the balance's
                 # t_S (the paper's balance constant, 0.09 s later than this plant kisses)
                 self._hold = self.sync_point(self._lower, obs, self.seq.range)
-            ref = self._hold
+            ref = self._hold + self._hold_trim(t_s, obs)
             self._v_ref = math.nan
             self._holding = True
         else:
@@ -445,9 +446,9 @@ class LaunchTcu:
             e = v_target - v_now
             if self._holding:
                 # bumpless transfer out of the hold: the trim starts at the offset between the
-                # held stroke and the new range's line at the present speed
+                # held stroke (the last one commanded) and the new range's line at this speed
                 self._holding = False
-                self._integ = (self._hold - self.stroke_for_speed(v_target, k, w_in)) * dv_ds
+                self._integ = (self._ref - self.stroke_for_speed(v_target, k, w_in)) * dv_ds
                 self._integ -= self.speed_kp * e
             self._integ += self.speed_ki * e * self.period_s
             trim = (self.speed_kp * e + self._integ) / dv_ds
@@ -462,6 +463,14 @@ class LaunchTcu:
         self._cmd.istroke_cmd = ref
         self._cmd.u_stroke = self.stroke.update(ref, obs.istroke)
         return self._cmd
+
+    # -- hooks of a TCU built on this one (controllers/preload.py); the paper's does nothing --
+    def _before_sequence(self, t_s: float, obs: Observation) -> None:
+        """Called every period before the shift sequence advances (may move its events)."""
+
+    def _hold_trim(self, t_s: float, obs: Observation) -> float:
+        """Stroke added to the held synchronous stroke while the stroke is held."""
+        return 0.0
 
     def _span(self, k: int, obs: Observation) -> tuple[float, float]:
         """Stroke limits of range ``k``: its shift points (and the zero-speed stroke)."""

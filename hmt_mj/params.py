@@ -627,6 +627,41 @@ class TcuParams(ParamsBase):
         lo=0.0, lo_open=True, hi=1.0)
 
 
+@dataclass(frozen=True, kw_only=True)
+class PreloadParams(ParamsBase):
+    """The pre-loading TCU's constants (``controllers/preload.py``; not the paper's TCU).
+
+    During the clutch overlap the stroke moves to the point at which the locked HSU holds the
+    pressure of the range being engaged, and the off-going clutch is released once the
+    pressure is there. Its hold and its stroke control are the paper's.
+    """
+
+    capacity_factor: float = sourced(
+        2.0, "chosen: the stroke moves once the on-coming pack's capacity (from its measured "
+        "pressure) is this multiple of the load observer's torque: the pack must hold the "
+        "tie-up's torque while the HSU's pressure changes; at the clamp's 22 N·m/ms it is 5-10 "
+        "ms after the kiss at 120 N·m (docs/preload.md)", "1", lo=1.0)
+    release_tolerance: float = sourced(
+        0.10, "chosen: the off-going valve opens once the HSU pressure is within this share of "
+        "its swing (pre-shift to predicted post-shift) of the predicted value", "1",
+        lo=0.0, lo_open=True, hi=1.0)
+    release_timeout_s: float = sourced(
+        0.30, "chosen: at the latest this long after the paper's balance time the off-going "
+        "valve opens whatever the pressure (the nominal shifts release 0.19-0.21 s after it)",
+        "s", lo=0.0)
+    kiss_match: float = sourced(
+        0.5, "chosen (docs/preload.md, the launch at 0, 0.5, 0.7, 0.85): share of the way from "
+        "the leakage-corrected hold to the stroke at which the on-coming pack meets no slip at "
+        "its kiss; at 1 the pack grabs the last 0.015 rad/s with its first 20 N·m and the "
+        "output torque dips for one millisecond, at 0 the kiss jolt is the leakage-corrected "
+        "TCU's", "1", lo=0.0, hi=1.0)
+    pressure_ki_1_s: float = sourced(
+        10.0, "chosen: integral gain on the HSU pressure error during the overlap, 1/s (the "
+        "pre-load point's feed-forward rests on the leakage coefficient; ±20 % of it moves the "
+        "held pressure by ∓17-20 %); 10/s settles in about 0.1 s against the locked HSU's "
+        "V/(β·C_L) = 28 ms (docs/preload.md)", "1/s", lo=0.0)
+
+
 MESH = ("assumed: one external spur/helical mesh at load, 0.98-0.995 (typical range for "
         "ground, oil-lubricated gears, e.g. Niemann/Winter, Maschinenelemente II; ISO/TR 14179)")
 
@@ -703,6 +738,7 @@ class Params:
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     losses: LossParams = field(default_factory=LossParams)
     tcu: TcuParams = field(default_factory=TcuParams)
+    preload: PreloadParams = field(default_factory=PreloadParams)
     effects: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """Physical effects switched on (``[effects.NAME]`` tables, see :mod:`hmt_mj.plant.effects`);
     empty for the nominal model."""

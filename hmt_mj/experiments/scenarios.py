@@ -19,6 +19,7 @@ import numpy as np
 
 from hmt_mj.analysis.identify import identify_mpi
 from hmt_mj.analysis.metrics import events, run_metrics
+from hmt_mj.controllers.preload import PreloadTcu
 from hmt_mj.controllers.shift import LaunchTcu, SubShiftTest
 from hmt_mj.controllers.stroke import (
     OpenLoopStroke,
@@ -370,12 +371,25 @@ def _subshift_scenario(name: str, load_nm: float, delay: str | float) -> Callabl
 
 def launch_tcu(p: Params, *, leakage_correction: bool = False, delay: str | float = "balance",
                start_range: int = 1, start_istroke: float | None = None,
-               max_range: int = 4) -> LaunchTcu:
-    """The launch TCU with the paper's stroke control (inverse-MPI feedforward + PI)."""
+               max_range: int = 4, preload: bool = False) -> LaunchTcu:
+    """The launch TCU with the paper's stroke control (inverse-MPI feedforward + PI).
+
+    ``preload``: the pre-loading TCU (:class:`hmt_mj.controllers.preload.PreloadTcu`, always
+    leakage-corrected) instead of the paper's.
+    """
     s0 = 0.87 if start_istroke is None else start_istroke
     ctl = stroke_control(p, s0)
+    if preload:
+        return PreloadTcu(p, ctl, start_range=start_range, delay=delay, max_range=max_range)
     return LaunchTcu(p, ctl, start_range=start_range, delay=delay,
                      leakage_correction=leakage_correction, max_range=max_range)
+
+
+TCUS: dict[str, dict[str, bool]] = {"paper": {}, "leakage-corrected": {"leakage_correction": True},
+                                    "preload": {"preload": True}}
+"""The TCUs the launch and the downshift run, side by side: the paper's, the paper's with the
+leakage-corrected synchronous stroke (docs/modelling.md), the pre-loading one
+(``controllers/preload.py``, docs/preload.md)."""
 
 
 def launch_run(p: Params, name: str = "launch-15kph", **kw: Any) -> RunResult:
@@ -390,7 +404,7 @@ def launch_run(p: Params, name: str = "launch-15kph", **kw: Any) -> RunResult:
 def _launch(p: Params) -> Outcome:
     """Full launch: 1600 r/min, 120 N·m, 0 -> 15 km/h in 15 s, automatic 1->2, 2->3 (Fig 16)."""
     runs, metrics = {}, {}
-    for label, kw in (("paper", {}), ("leakage-corrected", {"leakage_correction": True})):
+    for label, kw in TCUS.items():
         r = launch_run(p, f"launch-15kph-{label}", **kw)
         m = shift_summary(r)
         end = r.time_s >= 18.0
@@ -407,7 +421,7 @@ def _downshift(p: Params) -> Outcome:
     """Deceleration 12 -> 2 km/h over 10 s from range 3 with 120 N·m: 3->2 and 2->1."""
     s3 = float(np.clip(stroke_for_speed(p, 12.0, 3, 1600.0 * RPM_TO_RAD_S), -1.0, 1.0))
     runs, metrics = {}, {}
-    for label, kw in (("paper", {}), ("leakage-corrected", {"leakage_correction": True})):
+    for label, kw in TCUS.items():
         tcu = launch_tcu(p, start_range=3, start_istroke=s3, max_range=3, **kw)
         r = run_rig(p, tcu, duration_s=14.0, initial=InitialState(range=3, direction=1,
                      istroke=s3), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=120.0,
@@ -447,11 +461,12 @@ SCENARIOS: dict[str, Scenario] = {
                  "off-going delayed by the torque balance", reference="paper Fig 15",
                  run=_subshift_scenario("subshift-12-300nm", 300.0, "balance")),
         Scenario(name="launch-15kph", description="launch 0 -> 15 km/h in 15 s, 1600 r/min, "
-                 "120 N·m, automatic 1->2 and 2->3 (paper TCU, and with the leakage-corrected "
-                 "synchronous stroke)", reference="paper Fig 16", run=_launch),
+                 "120 N·m, automatic 1->2 and 2->3 (paper TCU, with the leakage-corrected "
+                 "synchronous stroke, and the pre-loading TCU)", reference="paper Fig 16",
+                 run=_launch),
         Scenario(name="downshift-321", description="deceleration 12 -> 2 km/h, 1600 r/min, "
-                 "120 N·m, automatic 3->2 and 2->1", reference="project (the paper shows "
-                 "upshifts only)", run=_downshift),
+                 "120 N·m, automatic 3->2 and 2->1 (the three TCUs)",
+                 reference="project (the paper shows upshifts only)", run=_downshift),
     )
 }
 

@@ -93,9 +93,37 @@ def test_leakage_correction_raises_the_worst_launch_shift(launch):
     assert worst("leakage-corrected") > worst("paper")
 
 
+def test_preload_tcu_holds_the_load_through_the_launch(launch):
+    """issue 14 point 2 on the launch: with the HSU pre-loaded during the overlap
+    (controllers/preload.py) every sub-shift keeps the output torque ≥ 0.90 × load (measured
+    0.94 and 0.92), with peak-to-peak and peak jerk no worse than the paper's TCU on the same
+    shift and the on-coming lock-up no later."""
+    paper, new = launch.metrics["paper"], launch.metrics["preload"]
+    assert new["n_shifts"] == 2 and new["final_range"] == 3
+    assert new["final_speed_kmh"] == pytest.approx(15.0, abs=0.2)
+    for sh in ("1→2", "2→3"):
+        assert new[f"{sh} min_torque_ratio"] >= 0.90, sh
+        assert new[f"{sh} peak_to_peak_nm"] <= paper[f"{sh} peak_to_peak_nm"], sh
+        assert new[f"{sh} peak_jerk_m_s3"] <= paper[f"{sh} peak_jerk_m_s3"], sh
+        assert new[f"{sh} shift_duration_s"] <= paper[f"{sh} shift_duration_s"] + 1e-9, sh
+
+
 def test_downshifts_have_no_interruption():
     o = SCENARIOS["downshift-321"].run(P)
-    for label in ("paper", "leakage-corrected"):
+    paper, new = o.metrics["paper"], o.metrics["preload"]
+    for sh in ("3→2", "2→1"):
+        # issue 14 point 2 on the deceleration, as far as it is met (docs/preload.md): the
+        # pre-loading TCU's torque floor, peak-to-peak and jerk are better than the paper's and
+        # its lock-up no later. Not asserted: ≥ 0.90 × load. While the vehicle decelerates at
+        # 1 km/h/s the output torque before the shift is only 0.72-0.74 × load (the inertia
+        # torque J·a), and the floor, 0.63-0.66 × load, is 0.85-0.88 of that torque, set by the
+        # speed reference's catch-up after the hold
+        assert new[f"{sh} min_torque_ratio"] > paper[f"{sh} min_torque_ratio"], sh
+        assert new[f"{sh} dip_depth"] < paper[f"{sh} dip_depth"], sh
+        assert new[f"{sh} peak_to_peak_nm"] <= paper[f"{sh} peak_to_peak_nm"], sh
+        assert new[f"{sh} peak_jerk_m_s3"] <= paper[f"{sh} peak_jerk_m_s3"], sh
+        assert new[f"{sh} shift_duration_s"] <= paper[f"{sh} shift_duration_s"] + 1e-9, sh
+    for label in ("paper", "leakage-corrected", "preload"):
         m = o.metrics[label]
         assert m["n_shifts"] == 2 and m["final_range"] == 1
         # issue 4: the same 30 % assertion as the launch, for 3->2 and 2->1 while decelerating
