@@ -779,13 +779,21 @@ def run_jackknife(jac: np.ndarray, residual: np.ndarray, run: np.ndarray) -> np.
 
 def pattern_search(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, f0: float, *,
                    step: float = 0.02, min_step: float | None = None, max_evals: int = 24,
-                   dims: Sequence[int] | None = None) -> tuple[np.ndarray, float]:
+                   dims: Sequence[int] | None = None,
+                   fun_many: Callable[[list[np.ndarray]], list[np.ndarray]] | None = None,
+                   ) -> tuple[np.ndarray, float]:
     """Derivative-free compass search of ``|fun(u)|²`` on the box ``[0, 1]^k``.
 
     Each coordinate in ``dims`` is tried at ``u_i ± s_i`` (the last successful direction
     first); a success moves there and doubles ``s_i`` (at most 0.25), a failure of both
     directions halves it. Ends when every ``s_i < min_step`` (default ``step/8``) or after
     ``max_evals`` evaluations. Returns the best point and its cost.
+
+    ``fun_many``: evaluates several points at once (:meth:`Objective.residuals_u` with a pool
+    open). Both directions of a coordinate are then evaluated together, the second one
+    speculatively: the search takes the same steps and counts the same evaluations against
+    ``max_evals`` as without it (the second direction only where the first failed), and only
+    its wall time changes.
     """
     u = np.array(u0, dtype=float)
     f = float(f0)
@@ -798,13 +806,20 @@ def pattern_search(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, f0: 
         for i in dims:
             if s[i] < lo_step or n >= max_evals:
                 continue
-            moved = False
+            trials = []
             for sg in (sign[i], -sign[i]):
                 v = u.copy()
                 v[i] = min(max(u[i] + sg * s[i], 0.0), 1.0)
-                if v[i] == u[i] or n >= max_evals:
-                    continue
-                r = fun(v)
+                if v[i] != u[i]:
+                    trials.append((sg, v))
+            done: list[np.ndarray] | None = None
+            if fun_many is not None and len(trials) == 2 and max_evals - n >= 2:
+                done = fun_many([v for _, v in trials])
+            moved = False
+            for k, (sg, v) in enumerate(trials):
+                if n >= max_evals:
+                    break
+                r = done[k] if done is not None else fun(v)
                 n += 1
                 fv = float(np.dot(r, r))
                 if fv < f:
@@ -943,8 +958,10 @@ def _calibrate(obj: Objective, search_evals: int, search_step: float,
         keys = [f.key for f in fps]
         dims = (list(range(len(fps))) if search_keys is None else
                 [keys.index(k) for k in search_keys if k in keys])  # in search_keys' order
+        # with a pool open, both directions of a coordinate replay together
+        many = obj.residuals_u if getattr(obj, "_pool", None) is not None else None
         u_start, _ = pattern_search(obj.residual_u, u0, cost0, step=search_step,
-                                    max_evals=search_evals, dims=dims)
+                                    max_evals=search_evals, dims=dims, fun_many=many)
 
     def jac_fd(u: np.ndarray) -> np.ndarray:
         return fd_jacobian(obj, u, diff_step)

@@ -143,3 +143,29 @@ def test_run_jackknife_measures_how_the_runs_disagree():
     # runs that agree: no spread; one run: nothing to leave out
     assert cal.run_jackknife(jac, np.zeros(2 * m), run)[0] == pytest.approx(0.0, abs=1e-15)
     assert cal.run_jackknife(jac[:m], residual[:m], run[:m])[0] == 0.0
+
+
+def test_speculative_compass_search_takes_the_same_steps():
+    """pattern_search with ``fun_many`` (both directions of a coordinate evaluated together,
+    the way a pool replays them) returns the same point and cost as the plain search, within
+    the same evaluation budget: the second direction is counted only where the first failed.
+    A bent quadratic valley on the unit box, its optimum at (0.62, 0.31)."""
+    def fun(u):
+        return np.array([3.0 * (u[0] - 0.62) + 0.5 * (u[1] - 0.31), 2.0 * (u[1] - 0.31),
+                         (u[0] - 0.62) * (u[1] - 0.31)])
+
+    calls = []
+
+    def many(vs):
+        calls.append(len(vs))
+        return [fun(v) for v in vs]
+
+    u0 = np.array([0.3, 0.7])
+    f0 = float(fun(u0) @ fun(u0))
+    for budget in (5, 12, 40):
+        plain = cal.pattern_search(fun, u0, f0, step=0.05, max_evals=budget)
+        spec = cal.pattern_search(fun, u0, f0, step=0.05, max_evals=budget, fun_many=many)
+        np.testing.assert_array_equal(plain[0], spec[0])
+        assert plain[1] == spec[1]
+    assert calls and all(c == 2 for c in calls)
+    assert cal.pattern_search(fun, u0, f0, step=0.05, max_evals=40)[1] < 1e-3 * f0
