@@ -53,6 +53,7 @@ from hmt_mj.controllers.shift import DRIVE, FILL, LaunchTcu
 from hmt_mj.controllers.stroke import StrokeControl
 from hmt_mj.interface import Observation
 from hmt_mj.params import Params
+from hmt_mj.physics.kinematics import leakage_stroke_offset
 
 
 class PreloadTcu(LaunchTcu):
@@ -85,8 +86,6 @@ class PreloadTcu(LaunchTcu):
         self._tol = c.release_tolerance
         self._timeout = c.release_timeout_s
         self._ki = c.pressure_ki_1_s
-        h = params.hsu
-        self._cl_over_dp = h.leakage_m3_s_pa / h.disp_pump_max_m3_rad
         self._clutch = params.clutch
         super().__init__(params, stroke, **kw)
 
@@ -127,7 +126,7 @@ class PreloadTcu(LaunchTcu):
     def _hold_trim(self, t_s: float, obs: Observation) -> float:
         if self.seq.state == DRIVE:
             return 0.0
-        k = self._cl_over_dp / (self._g.i_ep * max(obs.w_in_rad_s, 1.0))
+        w_in = max(obs.w_in_rad_s, 1.0)
         s_sync = self._sync[(self._lower, self._lower + 1)]
         if not (self.preload and self._loaded):
             if self.kiss_match > 0.0 and self.seq.state == FILL:
@@ -135,10 +134,12 @@ class PreloadTcu(LaunchTcu):
                 # at the synchronous speed and the on-coming pack meets no slip (the pressure
                 # at the command, not the present one: the stroke moves the pressure through
                 # the vehicle's acceleration, and following it would feed that back)
-                return self.kiss_match * (s_sync + k * self._dp_off - self._hold)
+                s_off = s_sync + leakage_stroke_offset(self.p, self._dp_off, w_in)
+                return self.kiss_match * (s_off - self._hold)
             return 0.0
         # the stroke at which the locked HSU holds ΔP_on, relative to the held one, plus the
         # integral of the pressure error (both in stroke: C_L·ΔP/(D_p·ω_p))
-        s_on = s_sync + k * self._dp_on
-        self._integ_s += self._ki * k * (self._dp_on - obs.p_hsu_pa) * self.period_s
+        s_on = s_sync + leakage_stroke_offset(self.p, self._dp_on, w_in)
+        self._integ_s += self._ki * leakage_stroke_offset(
+            self.p, self._dp_on - obs.p_hsu_pa, w_in) * self.period_s
         return s_on - self._hold + self._integ_s

@@ -38,6 +38,7 @@ from hmt_mj.interface import Command, Observation
 from hmt_mj.params import Params
 from hmt_mj.physics.kinematics import (
     hsu_pressure_per_output_torque,
+    leakage_stroke_offset,
     speed_ratio_line,
     stroke_for_speed,
     sync_stroke,
@@ -354,15 +355,12 @@ class LaunchTcu:
         """The synchronous stroke of shift lower↔lower+1, leakage-corrected if enabled."""
         s = self._sync[(lower, lower + 1)]
         if self.leakage_correction:
-            h = self.p.hsu
-            w_pump = self._g.i_ep * obs.w_in_rad_s
             k_from = k_from or self.seq.range
             k_to = lower + 1 if k_from == lower else lower
             dp_off = obs.p_hsu_pa
             dp_on = dp_off * self._kappa[k_to] / self._kappa[k_from]
-            if w_pump > 1.0:
-                s += h.leakage_m3_s_pa * 0.5 * (dp_off + dp_on) / (h.disp_pump_max_m3_rad
-                                                                    * w_pump)
+            if self._g.i_ep * obs.w_in_rad_s > 1.0:
+                s += leakage_stroke_offset(self.p, 0.5 * (dp_off + dp_on), obs.w_in_rad_s)
         return s
 
     # -- controller protocol -----------------------------------------------------------------

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from hmt_mj.analysis.bench_shifts import shift_agreement
+from hmt_mj.analysis.bench_shifts import TOLERANCES, shift_agreement
 from hmt_mj.analysis.identify import identify_mpi
 from hmt_mj.cli.options import add_json_arg
 from hmt_mj.cli.output import dump_json, print_kv, print_table
@@ -102,10 +102,13 @@ def cmd_replay(args: Any) -> int:
             agree = shift_agreement(run, res, p)
             out[run.name]["shift_quality"] = [a.to_dict() for a in agree]
             if not args.json:
+                tol = TOLERANCES
                 print_table([a.row() for a in agree],
                             title=f"shift quality of {run.name}, measured and replayed "
                                   "(both estimated from the bench's channels; tolerances "
-                                  "0.05, 10 ms, 15 %)")
+                                  f"{tol['min_torque_ratio']:g}, "
+                                  f"{1e3 * tol['shift_duration_s']:g} ms, "
+                                  f"{100 * tol['peak_to_peak_rel']:g} %)")
                 for a in agree:
                     for f in a.failures:
                         print(f"finding: {a.label}: {f}")

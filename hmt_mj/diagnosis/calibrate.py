@@ -87,10 +87,12 @@ from hmt_mj.sim.result import RunResult
 
 __all__ = [
     "CalibrationResult",
+    "FAILED_RESIDUAL",
     "FreeParameter",
     "Objective",
     "Status",
     "calibrate",
+    "can_fork",
     "free_parameter",
     "get_value",
     "informative_channels",
@@ -393,11 +395,13 @@ class Objective:
         self._store(key, self._raw_of(results), results)
 
     def _raw_of(self, results: Sequence[RunResult]) -> np.ndarray:
-        parts = []
-        for r, res, cs in zip(self.runs, results, self.channels, strict=True):
-            for c in cs:
-                parts.append(np.asarray(r[c]) - np.asarray(res[c]))
-        return np.concatenate(parts)
+        return np.concatenate([self._raw_of_run(j, res) for j, res in enumerate(results)])
+
+    def _raw_of_run(self, j: int, result: RunResult) -> np.ndarray:
+        """``measured − model`` of run ``j``'s selected channels, in layout order."""
+        run = self.runs[j]
+        return np.concatenate([np.asarray(run[c]) - np.asarray(result[c])
+                               for c in self.channels[j]])
 
     def _store(self, key: tuple[float, ...], raw: np.ndarray,
                results: list[RunResult] | None) -> None:
@@ -423,7 +427,7 @@ class Objective:
         1, without ``fork``, inside a worker, or while another objective's pool is open.
         """
         global _POOL_OBJ
-        if self.workers <= 1 or not _can_fork() or _POOL_OBJ is not None:
+        if self.workers <= 1 or not can_fork() or _POOL_OBJ is not None:
             yield self
             return
         _POOL_OBJ = self
@@ -489,12 +493,21 @@ class Objective:
         new = {x for x in xs if x not in self._cache}
         out = []
         for x, r in zip(xs, self.residuals(xs), strict=True):
-            r = r if r is not None else np.full(self.weight.size, 1e3)
+            r = r if r is not None else self._failed()
             if x in new:  # a cached point is not a new evaluation
                 new.discard(x)
                 self.trace.append(float(np.dot(r, r)))
             out.append(r)
         return out
+
+    @property
+    def pooled(self) -> bool:
+        """Whether a pool is open (:meth:`parallel`): several points replay at once."""
+        return self._pool is not None
+
+    def _failed(self) -> np.ndarray:
+        """The residual a solver sees where a replay failed: large and finite everywhere."""
+        return np.full(self.weight.size, FAILED_RESIDUAL)
 
     def residual_u(self, u: np.ndarray) -> np.ndarray:
         """The weighted residual at solver coordinates ``u`` (records the cost trace)."""
@@ -503,7 +516,7 @@ class Objective:
         try:
             r = self.residual(x)
         except SimulationError:
-            r = np.full(self.weight.size, 1e3)
+            r = self._failed()
             if self.n_sims == n0:  # (a pooled evaluation has counted its replays)
                 self.n_sims += len(self.runs)
         if self.n_sims != n0:  # a cached point is not a new evaluation
@@ -521,11 +534,15 @@ class Objective:
         return float(np.median(taus)) if taus else 1.0
 
 
+FAILED_RESIDUAL = 1e3
+"""Weighted residual of every sample where a replay failed (MuJoCo warned or reset): 1000 σ,
+a cost no fit accepts, finite so that the solver can step back."""
+
 _POOL_OBJ: Objective | None = None
 """The objective whose pool is open (:meth:`Objective.parallel`); its forked workers read it."""
 
 
-def _can_fork() -> bool:
+def can_fork() -> bool:
     """Whether a pool can fork here: ``fork`` exists and this is not already a worker."""
     return "fork" in mp.get_all_start_methods() and mp.parent_process() is None
 
@@ -535,12 +552,11 @@ def _replay_part(task: tuple[tuple[float, ...], int]) -> np.ndarray | None:
     obj = _POOL_OBJ
     assert obj is not None, "a pool worker without its objective"
     x, j = task
-    run = obj.runs[j]
     try:
-        res = replay(run, obj.params_at(x))
+        res = replay(obj.runs[j], obj.params_at(x))
     except SimulationError:
         return None
-    return np.concatenate([np.asarray(run[c]) - np.asarray(res[c]) for c in obj.channels[j]])
+    return obj._raw_of_run(j, res)
 
 
 # --------------------------------------------------------------------------------------------
@@ -959,7 +975,7 @@ def _calibrate(obj: Objective, search_evals: int, search_step: float,
         dims = (list(range(len(fps))) if search_keys is None else
                 [keys.index(k) for k in search_keys if k in keys])  # in search_keys' order
         # with a pool open, both directions of a coordinate replay together
-        many = obj.residuals_u if getattr(obj, "_pool", None) is not None else None
+        many = obj.residuals_u if getattr(obj, "pooled", False) else None
         u_start, _ = pattern_search(obj.residual_u, u0, cost0, step=search_step,
                                     max_evals=search_evals, dims=dims, fun_many=many)
 

@@ -72,6 +72,7 @@ from hmt_mj.diagnosis.calibrate import (
     FreeParameter,
     Objective,
     calibrate,
+    can_fork,
     fd_jacobian,
     findings,
     free_parameter,
@@ -847,7 +848,7 @@ def _shutdown(pool: ProcessPoolExecutor | None) -> None:
 
 
 def _pool(workers: int) -> ProcessPoolExecutor | None:
-    if workers <= 1 or "fork" not in mp.get_all_start_methods():
+    if workers <= 1 or not can_fork():
         return None
     return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork"))
 

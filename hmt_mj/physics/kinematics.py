@@ -153,6 +153,19 @@ def leakage_motor_slip(p: Params, dp_pa: Any) -> Any:
     return p.hsu.leakage_m3_s_pa * np.asarray(dp_pa, dtype=float) / p.hsu.disp_motor_m3_rad
 
 
+def leakage_stroke_offset(p: Params, dp_pa: Any, w_in_rad_s: Any) -> Any:
+    """Stroke that makes up the HSU leakage at pressure difference ``dp_pa``, input ``w_in_rad_s``.
+
+    ``C_L·ΔP/(D_p·ω_pump)``: the pump's extra flow that replaces the leak (PHYSICS.md §1.1,
+    eq. (3) at steady state; :func:`leakage_motor_slip` is the same flow as motor speed). A
+    stroke ``s_sync + offset`` turns the motor at the synchronous speed under ``ΔP``; with both
+    range clutches closed it is the stroke at which the locked HSU holds ``ΔP``.
+    """
+    # plain arithmetic: floats stay floats (a TCU calls it every period), arrays work too
+    return p.hsu.leakage_m3_s_pa * dp_pa / (p.hsu.disp_pump_max_m3_rad * p.gears.i_ep
+                                            * w_in_rad_s)
+
+
 def hsu_pressure_per_output_torque(p: Params, rng: int) -> float:
     """Static HSU pressure per N·m of output torque in range ``rng``, Pa/(N·m).
 
