@@ -26,7 +26,7 @@ from a speed mismatch, the HSU's torque is missing while it does, and the output
 What this TCU does
 ------------------
 :class:`PreloadTcu` is the launch TCU (:class:`hmt_mj.controllers.shift.LaunchTcu`, leakage-
-corrected synchronous stroke, the same stroke control and hold) with two elements, each
+corrected synchronous stroke, the same stroke control and hold) with five elements, each
 switchable:
 
 1. **Pre-load** (``preload``): once the on-coming pack's capacity (its measured pressure and the
@@ -34,11 +34,32 @@ switchable:
    moves to the new range's point, ``s_sync + C_L·ΔP_on/(D_p·ω_p)`` (the equilibrium above at
    ``ΔP_on``), plus an integral of the pressure error (``pressure_ki_1_s``) that takes out the
    leakage coefficient's error. The locked HSU moves the torque from the off-going clutch to the
-   on-coming one: the torque phase is done by the hydrostat, with both packs closed.
+   on-coming one: the torque phase is done by the hydrostat, with both packs closed. The
+   pre-shift pressure that predicts ``ΔP_on`` is low-passed like the load observer (50 ms), not
+   sampled in one period: it rings with the driveline, by half its value at 50 N·m.
 2. **Release on pressure** (``release_on_pressure``): the off-going valve opens when the HSU
    pressure is within ``release_tolerance`` of its swing from ``ΔP_on`` (the off-going pack then
    carries almost nothing), at the latest ``release_timeout_s`` after the paper's torque-balance
    time; the stroke hold is moved by the same time, so the pack still opens inside it.
+3. **Kiss matching** (``kiss_match``): before the on-coming pack touches, the held stroke goes
+   ``kiss_match`` of the way to the old range's point at its pressure (where the motor turns at
+   the synchronous speed and the pack meets no slip), ramped in over ``kiss_match_ramp_s``: a
+   step of the stroke is a step of the vehicle's speed, whose inertia torque rings the
+   driveline at the command.
+4. **Arrival at the shift point** (``arrival``): the paper's TCU lets its speed reference run
+   past the synchronous speed by a margin while the stroke is already clipped at the span's
+   edge; the vehicle's acceleration stops within one period and the inertia torque it carried
+   (half the output torque at 50 N·m in the launch) leaves as a step that rings the driveline
+   (output torque down to 0.7 × load before the shift has begun). Here the reference tracks the
+   target capped just beyond the synchronous speed (``arrival_accel_kmh_s`` / the reference's
+   gain), so it approaches the shift point exponentially, and the shift is commanded when the
+   reference reaches it (the target beyond it by the paper's margin: the hysteresis stays on
+   the driver's demand). The acceleration the hold stops is then ``arrival_accel_kmh_s``.
+5. **Rejoin** (``rejoin``): the hold freezes the vehicle's speed while the target moves on;
+   the paper's TCU then catches up at up to its acceleration limit (1.5 km/h/s), and in a
+   deceleration that extra deceleration is taken off the output torque. Here a gap the vehicle
+   must lose speed to close closes at ``rejoin_rate_kmh_s`` on top of the target's own rate;
+   one it must gain speed for (the launch) adds torque and closes as in the paper's TCU.
 
 Constants: :class:`hmt_mj.params.PreloadParams` (``[preload]``). Measured effect:
 ``docs/preload.md``.
@@ -69,6 +90,13 @@ class PreloadTcu(LaunchTcu):
         Move the stroke to the new range's pressure point during the overlap.
     release_on_pressure
         Open the off-going valve when the pressure is there (else at the paper's balance time).
+    kiss_match
+        Move the held stroke part of the way to the old range's point before the kiss.
+    arrival
+        Approach the shift point with the speed reference (else the paper's margin and clip).
+    rejoin
+        After the hold, close the gap to the speed target at a bounded rate (else the paper's
+        catch-up at up to the reference's acceleration limit).
     **kw
         As :class:`~hmt_mj.controllers.shift.LaunchTcu` (``leakage_correction`` defaults to
         True here: the pre-load starts from the leakage-corrected hold).
@@ -76,7 +104,7 @@ class PreloadTcu(LaunchTcu):
 
     def __init__(self, params: Params, stroke: StrokeControl, *, preload: bool = True,
                  release_on_pressure: bool = True, kiss_match: bool = True,
-                 **kw: Any) -> None:
+                 arrival: bool = True, rejoin: bool = True, **kw: Any) -> None:
         kw.setdefault("leakage_correction", True)
         self.preload = preload
         self.kiss_match = params.preload.kiss_match if kiss_match else 0.0
@@ -86,8 +114,13 @@ class PreloadTcu(LaunchTcu):
         self._tol = c.release_tolerance
         self._timeout = c.release_timeout_s
         self._ki = c.pressure_ki_1_s
+        self._kiss_ramp_s = c.kiss_match_ramp_s
         self._clutch = params.clutch
         super().__init__(params, stroke, **kw)
+        # the reference's goal lies this far beyond the synchronous speed (km/h): it crosses
+        # the synchronous speed with the arrival acceleration (its law a = gain·(goal − v))
+        self._arrive_kmh = (c.arrival_accel_kmh_s / self.speed_gain_1_s) if arrival else None
+        self._rejoin = c.rejoin_rate_kmh_s if rejoin else None
 
     def reset(self) -> None:
         """Restore the initial state."""
@@ -97,14 +130,55 @@ class PreloadTcu(LaunchTcu):
         self._loaded = False
         self._integ_s = 0.0
         self._t_balance = math.inf
+        self._p_lp = math.nan
+        self._t_cmd = math.nan
+        self._gap_kmh = 0.0
+
+    def _observe_load(self, obs: Observation) -> None:
+        super()._observe_load(obs)
+        # the HSU pressure low-passed like the load observer's torque (the pre-shift pressure
+        # rings with the driveline: one period's sample may be off by half)
+        p = self._p_lp
+        self._p_lp = obs.p_hsu_pa if math.isnan(p) else p + self._alpha * (obs.p_hsu_pa - p)
+
+    def _shift_due(self, k: int, v_dec: float, v_target: float, w_in: float
+                   ) -> tuple[bool, bool]:
+        if self._arrive_kmh is None:
+            return super()._shift_due(k, v_dec, v_target, w_in)
+        # the driver's target beyond the shift point by the margin, the reference there
+        up = (k < self.max_range and v_target >= self.sync_speed_kmh(k, w_in) + self.margin
+              and v_dec >= self.sync_speed_kmh(k, w_in))
+        down = (k > 1 and v_target < self.sync_speed_kmh(k - 1, w_in) - self.margin
+                and v_dec <= self.sync_speed_kmh(k - 1, w_in))
+        return up, down
+
+    def _reference_goal(self, k: int, v_target: float, w_in: float) -> float:
+        if self._rejoin is not None:
+            if self._holding:
+                # the first period after a hold: the reference restarts at the vehicle's
+                # speed; the gap to the target closes at the rejoin rate
+                self._gap_kmh = self._v_ref - v_target if self._v_ref > v_target else 0.0
+            # only a gap the vehicle must lose speed to close is held: closing it takes torque
+            # off the output; one it must gain speed for adds torque and closes as the paper's
+            if self._gap_kmh > 0.0:
+                self._gap_kmh = max(0.0, self._gap_kmh - self._rejoin * self.period_s)
+                v_target += self._gap_kmh
+        if self._arrive_kmh is None:
+            return v_target
+        if k < self.max_range:
+            v_target = min(v_target, self.sync_speed_kmh(k, w_in) + self._arrive_kmh)
+        if k > 1:
+            v_target = max(v_target, self.sync_speed_kmh(k - 1, w_in) - self._arrive_kmh)
+        return v_target
 
     def _begin(self, t_s: float, k_from: int, k_to: int, obs: Observation) -> None:
         super()._begin(t_s, k_from, k_to, obs)
-        self._dp_off = obs.p_hsu_pa
-        self._dp_on = obs.p_hsu_pa * self._kappa[k_to] / self._kappa[k_from]
+        self._dp_off = obs.p_hsu_pa if math.isnan(self._p_lp) else self._p_lp
+        self._dp_on = self._dp_off * self._kappa[k_to] / self._kappa[k_from]
         self._loaded = False
         self._integ_s = 0.0
         self._t_balance = self.seq.t_release
+        self._t_cmd = t_s
 
     def _before_sequence(self, t_s: float, obs: Observation) -> None:
         seq = self.seq
@@ -135,7 +209,10 @@ class PreloadTcu(LaunchTcu):
                 # at the command, not the present one: the stroke moves the pressure through
                 # the vehicle's acceleration, and following it would feed that back)
                 s_off = s_sync + leakage_stroke_offset(self.p, self._dp_off, w_in)
-                return self.kiss_match * (s_off - self._hold)
+                # ramped in, not stepped: a step of the stroke is a step of the vehicle's
+                # speed, whose inertia torque rings the driveline at the command
+                ramp = min(1.0, (t_s - self._t_cmd + self.period_s) / self._kiss_ramp_s)
+                return self.kiss_match * ramp * (s_off - self._hold)
             return 0.0
         # the stroke at which the locked HSU holds ΔP_on, relative to the held one, plus the
         # integral of the pressure error (both in stroke: C_L·ΔP/(D_p·ω_p))

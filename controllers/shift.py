@@ -409,8 +409,7 @@ class LaunchTcu:
             k = seq.range
             v_dec = v_target if math.isnan(self._v_ref) else self._v_ref
             settled = t_s >= seq.t_hold_end + self.min_dwell_s
-            up = k < self.max_range and v_dec >= self.sync_speed_kmh(k, w_in) + self.margin
-            down = k > 1 and v_dec < self.sync_speed_kmh(k - 1, w_in) - self.margin
+            up, down = self._shift_due(k, v_dec, v_target, w_in)
             # no immediate reverse shift: after a shift the range is kept for min_dwell_s
             last = self._last_dir
             if up and (settled or last >= 0):
@@ -435,7 +434,7 @@ class LaunchTcu:
             if math.isnan(self._v_ref):
                 self._v_ref, self._a_ref = v_now, 0.0
             # speed reference: follows the target with bounded acceleration and jerk
-            a_des = self.speed_gain_1_s * (v_target - self._v_ref)
+            a_des = self.speed_gain_1_s * (self._reference_goal(k, v_target, w_in) - self._v_ref)
             a_des = min(max(a_des, -self.max_accel_kmh_s), self.max_accel_kmh_s)
             da = self.max_jerk_kmh_s2 * self.period_s
             self._a_ref = min(max(a_des, self._a_ref - da), self._a_ref + da)
@@ -469,6 +468,21 @@ class LaunchTcu:
     def _hold_trim(self, t_s: float, obs: Observation) -> float:
         """Stroke added to the held synchronous stroke while the stroke is held."""
         return 0.0
+
+    def _shift_due(self, k: int, v_dec: float, v_target: float, w_in: float
+                   ) -> tuple[bool, bool]:
+        """(upshift due, downshift due) in range ``k``: ``v_dec`` past a synchronous speed.
+
+        ``v_dec`` is the TCU's speed reference; it must pass the synchronous speed by the
+        margin.
+        """
+        up = k < self.max_range and v_dec >= self.sync_speed_kmh(k, w_in) + self.margin
+        down = k > 1 and v_dec < self.sync_speed_kmh(k - 1, w_in) - self.margin
+        return up, down
+
+    def _reference_goal(self, k: int, v_target: float, w_in: float) -> float:
+        """What the speed reference tracks in range ``k`` (here: the target itself)."""
+        return v_target
 
     def _span(self, k: int, obs: Observation) -> tuple[float, float]:
         """Stroke limits of range ``k``: its shift points (and the zero-speed stroke)."""

@@ -640,7 +640,8 @@ class PreloadParams(ParamsBase):
         2.0, "chosen: the stroke moves once the on-coming pack's capacity (from its measured "
         "pressure) is this multiple of the load observer's torque: the pack must hold the "
         "tie-up's torque while the HSU's pressure changes; at the clamp's 22 N·m/ms it is 5-10 "
-        "ms after the kiss at 120 N·m (docs/preload.md)", "1", lo=1.0)
+        "ms after the kiss at 120 N·m; 1.5-3 moved the worst-rig floor by < 0.001 in a first "
+        "tuning grid (docs/preload.md)", "1", lo=1.0)
     release_tolerance: float = sourced(
         0.10, "chosen: the off-going valve opens once the HSU pressure is within this share of "
         "its swing (pre-shift to predicted post-shift) of the predicted value", "1",
@@ -650,16 +651,39 @@ class PreloadParams(ParamsBase):
         "valve opens whatever the pressure (the nominal shifts release 0.19-0.21 s after it)",
         "s", lo=0.0)
     kiss_match: float = sourced(
-        0.5, "chosen (docs/preload.md, the launch at 0, 0.5, 0.7, 0.85): share of the way from "
-        "the leakage-corrected hold to the stroke at which the on-coming pack meets no slip at "
-        "its kiss; at 1 the pack grabs the last 0.015 rad/s with its first 20 N·m and the "
-        "output torque dips for one millisecond, at 0 the kiss jolt is the leakage-corrected "
-        "TCU's", "1", lo=0.0, hi=1.0)
+        0.7, "tuned: examples/preload-tuning.toml (hmt-mj sweep, 30 candidates x 12 rigs, the "
+        "largest worst-rig torque floor, ties by peak-to-peak; docs/preload.md): share of the way "
+        "from the leakage-corrected hold to the stroke at which the on-coming pack meets no slip "
+        "at its kiss; 0.5-0.7 give the same floor (0.939-0.941) and 0.7 the smallest "
+        "peak-to-peak, from 0.8 the pack grabs at the kiss and the worst rig falls to 0.75", "1",
+        lo=0.0, hi=1.0)
+    rejoin_rate_kmh_s: float = sourced(
+        0.45, "chosen on the deceleration 12 -> 2 km/h (docs/preload.md): the largest torque "
+        "floor at which the vehicle still ends on the target (0.3 km/h/s: floors 0.660/0.671 "
+        "but 2.66 km/h at the end; 0.45: 0.652/0.661 and 2.00; 0.6: 0.644/0.650): after the "
+        "stroke hold a gap the vehicle must lose speed to close closes at this rate on top of "
+        "the target's own; the paper's TCU closes it at up to 1.5 km/h/s, whose extra "
+        "deceleration takes 0.27 × load per km/h/s off the output torque at 120 N·m",
+        "km/h/s", lo=0.0, lo_open=True)
+    kiss_match_ramp_s: float = sourced(
+        0.2, "tuned: examples/preload-tuning.toml (of 0.15, 0.2 s; 0.1 s in a first grid gave a "
+        "larger peak-to-peak; docs/preload.md): the "
+        "kiss-matching stroke is ramped in over this time from the command (a step of the stroke "
+        "steps the vehicle's speed and its inertia torque rings the driveline); it must end "
+        "before the kiss (0.245 s after the command on the nominal clutch)", "s",
+        lo=0.0, lo_open=True)
     pressure_ki_1_s: float = sourced(
         10.0, "chosen: integral gain on the HSU pressure error during the overlap, 1/s (the "
         "pre-load point's feed-forward rests on the leakage coefficient; ±20 % of it moves the "
         "held pressure by ∓17-20 %); 10/s settles in about 0.1 s against the locked HSU's "
         "V/(β·C_L) = 28 ms (docs/preload.md)", "1/s", lo=0.0)
+    arrival_accel_kmh_s: float = sourced(
+        0.05, "tuned: examples/preload-tuning.toml (of 0.025, 0.05, 0.1 km/h/s; docs/preload.md): "
+        "the speed reference's acceleration left when it reaches the synchronous speed and the "
+        "shift is commanded (the reference approaches the shift point instead of running into "
+        "the stroke limit): the stroke hold then stops the vehicle from this acceleration, not "
+        "from the launch's 1 km/h/s, and the inertia torque it removes no longer rings the "
+        "driveline", "km/h/s", lo=0.0, lo_open=True)
 
 
 MESH = ("assumed: one external spur/helical mesh at load, 0.98-0.995 (typical range for "

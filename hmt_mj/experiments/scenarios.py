@@ -371,16 +371,21 @@ def _subshift_scenario(name: str, load_nm: float, delay: str | float) -> Callabl
 
 def launch_tcu(p: Params, *, leakage_correction: bool = False, delay: str | float = "balance",
                start_range: int = 1, start_istroke: float | None = None,
-               max_range: int = 4, preload: bool = False) -> LaunchTcu:
+               max_range: int = 4, preload: bool = False, **elements: bool) -> LaunchTcu:
     """The launch TCU with the paper's stroke control (inverse-MPI feedforward + PI).
 
     ``preload``: the pre-loading TCU (:class:`hmt_mj.controllers.preload.PreloadTcu`, always
-    leakage-corrected) instead of the paper's.
+    leakage-corrected) instead of the paper's; ``elements`` switch its elements
+    (``arrival=False`` ...).
     """
+    if elements and not preload:
+        raise TypeError(f"launch_tcu: {', '.join(elements)} switch elements of the pre-loading "
+                        "TCU; pass preload=True")
     s0 = 0.87 if start_istroke is None else start_istroke
     ctl = stroke_control(p, s0)
     if preload:
-        return PreloadTcu(p, ctl, start_range=start_range, delay=delay, max_range=max_range)
+        return PreloadTcu(p, ctl, start_range=start_range, delay=delay, max_range=max_range,
+                          **elements)
     return LaunchTcu(p, ctl, start_range=start_range, delay=delay,
                      leakage_correction=leakage_correction, max_range=max_range)
 
@@ -392,11 +397,24 @@ leakage-corrected synchronous stroke (docs/modelling.md), the pre-loading one
 (``controllers/preload.py``, docs/preload.md)."""
 
 
-def launch_run(p: Params, name: str = "launch-15kph", **kw: Any) -> RunResult:
-    """The paper's launch (Fig 16) with :func:`launch_tcu` (keyword arguments go to it)."""
-    tcu = launch_tcu(p, **kw)
-    return run_rig(p, tcu, duration_s=20.0, initial=InitialState(range=1, direction=1,
-                    istroke=0.87), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=120.0,
+LAUNCH_LOAD_NM = 120.0
+"""The launch's load torque at the HMT output, N·m (paper Fig 16's test)."""
+LAUNCH_DURATION_S = 20.0
+"""The launch's simulated time, s: the 15 s ramp to 15 km/h and 5 s at that speed."""
+
+
+def launch_run(p: Params, name: str = "launch-15kph", *, load_nm: float = LAUNCH_LOAD_NM,
+               duration_s: float = LAUNCH_DURATION_S, tcu_params: Params | None = None,
+               **kw: Any) -> RunResult:
+    """The paper's launch (Fig 16) with :func:`launch_tcu` (other keyword arguments go to it).
+
+    ``tcu_params`` is what the TCU was calibrated on (default: the rig ``p`` itself), as in
+    :func:`run_subshift`; ``load_nm`` and ``duration_s`` vary the test (a Monte Carlo over
+    the load, or a launch cut short after its sub-shifts).
+    """
+    tcu = launch_tcu(p if tcu_params is None else tcu_params, **kw)
+    return run_rig(p, tcu, duration_s=duration_s, initial=InitialState(range=1, direction=1,
+                    istroke=0.87), w_in_rad_s=1600.0 * RPM_TO_RAD_S, tq_load_nm=load_nm,
                     v_target_kmh=lambda t: np.minimum(t / 15.0, 1.0) * 15.0, name=name,
                     meta={"target": "0 -> 15 km/h in 15 s"})
 

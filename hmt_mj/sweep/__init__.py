@@ -4,8 +4,8 @@ A sweep is a TOML spec (:mod:`.spec`: the spec language, its targets and its run
 into runs, each executed by a worker (:mod:`.runner`) in a local process pool or on Dask
 (:mod:`.executors`), stored as one Parquet table with a resume journal and a lock
 (:mod:`.store`) and analysed (:mod:`.stats`: shares with Wilson intervals, threshold searches,
-their plots). :mod:`.core` ties them together (:func:`run_sweep`). The command line
-(``hmt-mj sweep``) is :mod:`hmt_mj.cli.sweep`.
+the best of a grid of candidates, their plots). :mod:`.core` ties them together
+(:func:`run_sweep`). The command line (``hmt-mj sweep``) is :mod:`hmt_mj.cli.sweep`.
 
 The names callers use are re-exported here::
 
@@ -19,6 +19,7 @@ The names callers use are re-exported here::
 from hmt_mj.sweep.core import SweepProgress, SweepReport, run_sweep
 from hmt_mj.sweep.runner import STATUS_ERROR, STATUS_OK, run_task, warm_worker
 from hmt_mj.sweep.spec import (
+    LAUNCH_METRICS,
     SUBSHIFT_METRICS,
     Analysis,
     Distribution,
@@ -32,6 +33,7 @@ from hmt_mj.sweep.stats import analyse, wilson
 from hmt_mj.sweep.store import journal_path, read_table, table_meta
 
 __all__ = [
+    "LAUNCH_METRICS",
     "STATUS_ERROR",
     "STATUS_OK",
     "SUBSHIFT_METRICS",

@@ -17,11 +17,11 @@ from typing import Any
 import numpy as np
 
 from hmt_mj.controllers.shift import ShiftTiming
-from hmt_mj.experiments.scenarios import SCENARIOS, run_subshift, shift_summary
+from hmt_mj.experiments.scenarios import SCENARIOS, TCUS, launch_run, run_subshift, shift_summary
 from hmt_mj.params import Params, with_paths
 from hmt_mj.physics.timing import plant_balance_delay
 from hmt_mj.sim.result import RunResult
-from hmt_mj.sweep.spec import SUBSHIFT, WALL_CLOCK, RunTask
+from hmt_mj.sweep.spec import LAUNCH, LAUNCH_SHIFTS, SUBSHIFT, TARGETS, WALL_CLOCK, RunTask
 
 __all__ = ["STATUS_ERROR", "STATUS_OK", "build_params", "run_task", "warm_worker"]
 
@@ -43,21 +43,46 @@ def _subshift(p: Params, p_tcu: Params, load_nm: float, delay: str | float) -> R
                         tcu_params=None if p_tcu is p else p_tcu)
 
 
+def _launch_metrics(r: RunResult) -> dict[str, Any]:
+    """The launch target's metrics (``LAUNCH_METRICS``) of one launch run."""
+    out = shift_summary(r)
+    missing = [s for s in LAUNCH_SHIFTS if f"{s} min_torque_ratio" not in out]
+    if missing:
+        raise RuntimeError(f"the launch made no {' and no '.join(missing)} sub-shift "
+                           f"(final range {int(r['range'][-1])}, "
+                           f"{float(r['v_vehicle_kmh'][-1]):.2f} km/h at the end)")
+    out["worst min_torque_ratio"] = min(out[f"{s} min_torque_ratio"] for s in LAUNCH_SHIFTS)
+    out["worst peak_to_peak_nm"] = max(out[f"{s} peak_to_peak_nm"] for s in LAUNCH_SHIFTS)
+    out["worst peak_jerk_m_s3"] = max(out[f"{s} peak_jerk_m_s3"] for s in LAUNCH_SHIFTS)
+    last = r.time_s >= r.time_s[-1] - 1.0
+    out["final_speed_kmh"] = float(np.mean(r["v_vehicle_kmh"][last]))
+    out["final_range"] = int(r["range"][-1])
+    return out
+
+
 def _target_metrics(task: RunTask) -> dict[str, Any]:
     params = {p: v for p, v in task.values.items() if not p.startswith("scenario.")}
     p = build_params(params, f"run {task.run_id}")
-    if task.target == SUBSHIFT.name:
-        kw = {k: task.values.get(f"scenario.{k}", d) for k, d in SUBSHIFT.kwargs.items()}
+    if task.target in TARGETS:
+        kw = {k: task.values.get(f"scenario.{k}", d)
+              for k, d in TARGETS[task.target].kwargs.items()}
         if kw["tcu"] == "nominal" and task.random_paths:
+            # the TCU knows the nominal rig: the parameter set without the run's draws
             p_tcu = build_params({k: v for k, v in params.items()
                                   if k not in task.random_paths}, f"run {task.run_id}")
         else:
             p_tcu = p
+    if task.target == SUBSHIFT.name:
         r = _subshift(p, p_tcu, kw["load_nm"], kw["delay"])
         out = shift_summary(r)
         out["balance_delay_s"] = ShiftTiming.from_params(p_tcu).t_delay_s(kw["load_nm"])
         out["plant_balance_delay_s"] = plant_balance_delay(p, kw["load_nm"])
         return out
+    if task.target == LAUNCH.name:
+        r = launch_run(p, f"launch-{task.run_id}", load_nm=kw["load_nm"],
+                       duration_s=kw["duration_s"], tcu_params=None if p_tcu is p else p_tcu,
+                       delay=kw["delay"], **TCUS[kw["controller"]])
+        return _launch_metrics(r)
     outcome = SCENARIOS[task.target].run(p)
     out = {}
     for label, m in outcome.metrics.items():

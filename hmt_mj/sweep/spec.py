@@ -7,7 +7,7 @@ The spec
     [sweep]
     name = "clutch-monte-carlo"      # optional (default: the file's stem)
     description = "..."              # optional
-    scenario = "subshift"            # the target: "subshift" or a name of hmt-mj scenarios
+    scenario = "subshift"            # the target: "subshift", "launch" or a scenario name
     metrics = ["1→2 min_torque_ratio", "balance_delay_s"]   # the metrics to keep
     seed = 2024                      # required with [random], refused without
     samples = 200                    # draws of [random], required with it
@@ -70,7 +70,20 @@ and ``balance_delay_s``, the torque-balance delay (PHYSICS.md §1.6,
 :meth:`hmt_mj.controllers.shift.ShiftTiming.t_delay_s`) of the TCU's parameter set at
 ``scenario.load_nm``, and ``plant_balance_delay_s``, the delay the rig itself needs by the
 same balance on its own clutch (net clamp law, its kissing time;
-:func:`hmt_mj.physics.timing.plant_balance_delay`). A named scenario's metrics are the keys
+:func:`hmt_mj.physics.timing.plant_balance_delay`). 
+
+The ``launch`` target
+---------------------
+:func:`hmt_mj.experiments.scenarios.launch_run`: the paper's launch (0 → 15 km/h in 15 s,
+1600 r/min, automatic 1→2 and 2→3). Arguments: ``load_nm`` (N·m, default the paper's 120),
+``controller`` (a TCU of :data:`hmt_mj.experiments.scenarios.TCUS`: ``"paper"``,
+``"leakage-corrected"``, ``"preload"``), ``tcu`` (``"actual"``/``"nominal"`` as for
+``subshift``), ``delay`` (as for ``subshift``), ``duration_s`` (default 20 s; the sub-shifts
+are over by 12 s). Its metrics are the ``shift_summary`` keys of ``1→2`` and ``2→3``,
+``worst min_torque_ratio`` (the lower of the two), ``worst peak_to_peak_nm`` and ``worst
+peak_jerk_m_s3`` (the larger), ``final_speed_kmh`` (mean of the last
+second), ``final_range``; a run without both sub-shifts fails (its row says which is missing).
+A named scenario's metrics are the keys
 of its ``Outcome.metrics`` (``label/key``, or ``key`` alone when the scenario has one run).
 Wall-clock metrics are refused: they would make rows differ between identical runs.
 """
@@ -91,12 +104,15 @@ from typing import Any
 import numpy as np
 
 from hmt_mj.errors import InputError
-from hmt_mj.experiments.scenarios import SCENARIOS
+from hmt_mj.experiments.scenarios import SCENARIOS, TCUS
 from hmt_mj.params import Params, coerce_path_value, path_field, read_toml, with_paths
 
 __all__ = [
+    "LAUNCH",
+    "LAUNCH_METRICS",
     "SUBSHIFT",
     "SUBSHIFT_METRICS",
+    "TARGETS",
     "WALL_CLOCK",
     "Analysis",
     "Distribution",
@@ -120,6 +136,19 @@ SUBSHIFT_METRICS: tuple[str, ...] = (
 )
 """The metrics the ``subshift`` target produces (``shift_summary`` keys and the two balance
 delays)."""
+
+LAUNCH_SHIFTS = ("1→2", "2→3")
+"""The launch's sub-shifts whose metrics the ``launch`` target lists (it ends in range 3)."""
+LAUNCH_METRICS: tuple[str, ...] = (
+    "n_shifts", *(f"{s} {k}" for s in LAUNCH_SHIFTS for k in _SUBSHIFT_SUMMARY_KEYS),
+    *(f"{s.replace('→', '->')} {k}" for s in LAUNCH_SHIFTS
+      for k in ("t_stroke_hold_s", "t_delay_computed_s")),
+    "worst min_torque_ratio", "worst peak_to_peak_nm", "worst peak_jerk_m_s3",
+    "final_speed_kmh", "final_range",
+)
+"""The metrics the ``launch`` target produces (``shift_summary`` keys of its two sub-shifts,
+the worse of the two shifts' torque floor, peak-to-peak and jerk, the speed and range at the
+end)."""
 
 WALL_CLOCK = ("wall_time_s", "real_time_factor")
 """Metric names that are wall-clock measurements (refused as sweep metrics)."""
@@ -145,20 +174,26 @@ class Target:
 SUBSHIFT = Target(name="subshift",
                   kwargs={"load_nm": 100.0, "delay": "balance", "tcu": "actual"},
                   metrics=SUBSHIFT_METRICS)
+LAUNCH = Target(name="launch",
+                kwargs={"load_nm": 120.0, "delay": "balance", "tcu": "actual",
+                        "controller": "paper", "duration_s": 20.0},
+                metrics=LAUNCH_METRICS)
+TARGETS = {t.name: t for t in (SUBSHIFT, LAUNCH)}
+"""The sweep's own targets (besides the named scenarios)."""
 
 
 def get_target(name: str, origin: str = "sweep") -> Target:
-    """The target ``name``: ``subshift`` or a scenario of :mod:`hmt_mj.experiments.scenarios`."""
-    if name == SUBSHIFT.name:
-        return SUBSHIFT
+    """The target ``name``: ``subshift``, ``launch`` or a scenario (experiments.scenarios)."""
+    if name in TARGETS:
+        return TARGETS[name]
     if name in SCENARIOS:
         return Target(name=name, kwargs={}, metrics=None)
-    raise InputError(f"{origin}: sweep.scenario: unknown target {name!r}; known: subshift, "
-                     f"{', '.join(SCENARIOS)}")
+    raise InputError(f"{origin}: sweep.scenario: unknown target {name!r}; known: "
+                     f"{', '.join(TARGETS)}, {', '.join(SCENARIOS)}")
 
 
 def _check_scenario_arg(origin: str, key: str, arg: str, value: Any) -> Any:
-    """Check a ``scenario.ARG`` value of the subshift target; returns it normalised."""
+    """Check a ``scenario.ARG`` value of the subshift or launch target (normalised)."""
     where = f"{origin}: {key}"
     if arg == "load_nm":
         if isinstance(value, bool) or not isinstance(value, int | float):
@@ -180,6 +215,17 @@ def _check_scenario_arg(origin: str, key: str, arg: str, value: Any) -> Any:
         if value not in ("actual", "nominal"):
             raise InputError(f"{where}: expected 'actual' or 'nominal', got {value!r}")
         return value
+    if arg == "controller":
+        if value not in TCUS:
+            raise InputError(f"{where}: expected one of {', '.join(map(repr, TCUS))}, got "
+                             f"{value!r}")
+        return value
+    if arg == "duration_s":
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"{where}: expected a number (s), got {value!r}")
+        if not (math.isfinite(value) and value > 0):
+            raise InputError(f"{where}: must be a finite time > 0 s, got {value!r}")
+        return float(value)
     raise AssertionError(arg)  # pragma: no cover
 
 
@@ -230,6 +276,10 @@ class Analysis:
     compare: str | None = None
     tolerance: float | None = None
     plot: str | None = None
+    stat: str = "mean"
+    """``best``: how the metric is aggregated over a candidate's runs (``BEST_STATS``)."""
+    then: str | None = None
+    """``best``: a cost metric (smaller mean is better) that breaks ties within 1e-3."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -610,8 +660,11 @@ def parse_spec(data: Mapping[str, Any], *, origin: str = "sweep",
 _ANALYSIS_KEYS = {
     "threshold-search": ("kind", "name", "by", "search", "metric", "at_least", "at_most",
                          "compare", "tolerance", "plot"),
-    "share": ("kind", "name", "by", "metric", "below", "above"),
+    "share": ("kind", "name", "by", "metric", "below", "above", "plot"),
+    "best": ("kind", "name", "by", "metric", "stat", "maximize", "minimize", "then"),
 }
+BEST_STATS = ("min", "max", "mean", "median")
+"""How a ``best`` analysis aggregates a metric over the runs of one candidate."""
 
 
 def _parse_analysis(origin: str, i: int, a: dict[str, Any], spec: SweepSpec) -> Analysis:
@@ -637,17 +690,22 @@ def _parse_analysis(origin: str, i: int, a: dict[str, Any], spec: SweepSpec) -> 
     metric = _canonical_metric(origin, metric, spec.target)
     if metric not in spec.metrics:
         raise InputError(f"{w}.metric: {metric!r} is not in sweep.metrics")
+    name = a.get("name", kind)
+    if not isinstance(name, str):
+        raise InputError(f"{w}.name: expected a string")
+    if kind == "best":
+        return _parse_best(origin, w, a, spec, name, tuple(by), metric)
     senses = ("at_least", "at_most") if kind == "threshold-search" else ("below", "above")
     given = [s for s in senses if s in a]
     if len(given) != 1:
         raise InputError(f"{w}: needs exactly one of {', '.join(senses)}")
     thr = _num(origin, f"analysis[{i}].{given[0]}", a[given[0]])
-    name = a.get("name", kind)
-    if not isinstance(name, str):
-        raise InputError(f"{w}.name: expected a string")
+    plot = a.get("plot")
+    if plot is not None and (not isinstance(plot, str) or not plot.endswith(".png")):
+        raise InputError(f"{w}.plot: expected a .png file name, got {plot!r}")
     if kind == "share":
         return Analysis(kind=kind, name=name, by=tuple(by), metric=metric, threshold=thr,
-                        sense=given[0])
+                        sense=given[0], plot=plot)
     search = a.get("search")
     grid_paths = [p for p, _ in spec.grid]
     if search not in grid_paths:
@@ -667,8 +725,27 @@ def _parse_analysis(origin: str, i: int, a: dict[str, Any], spec: SweepSpec) -> 
         tol = _num(origin, f"analysis[{i}].tolerance", tol)
         if compare is None:
             raise InputError(f"{w}.tolerance: needs compare")
-    plot = a.get("plot")
-    if plot is not None and (not isinstance(plot, str) or not plot.endswith(".png")):
-        raise InputError(f"{w}.plot: expected a .png file name, got {plot!r}")
     return Analysis(kind=kind, name=name, by=tuple(by), metric=metric, search=search,
                     threshold=thr, sense=given[0], compare=compare, tolerance=tol, plot=plot)
+
+
+def _parse_best(origin: str, w: str, a: dict[str, Any], spec: SweepSpec, name: str,
+                by: tuple[str, ...], metric: str) -> Analysis:
+    """A ``best`` analysis: the candidates are the ``by`` groups, which must be [grid] paths."""
+    grid_paths = [p for p, _ in spec.grid]
+    if not by or any(b not in grid_paths for b in by):
+        raise InputError(f"{w}.by: a best analysis ranks [grid] points: by must name [grid] "
+                         f"paths; known: {', '.join(grid_paths) or 'none'}")
+    given = [s for s in ("maximize", "minimize") if s in a]
+    if len(given) != 1 or a[given[0]] is not True:
+        raise InputError(f"{w}: needs exactly one of maximize = true, minimize = true")
+    stat = a.get("stat", "mean")
+    if stat not in BEST_STATS:
+        raise InputError(f"{w}.stat: expected one of {', '.join(BEST_STATS)}, got {stat!r}")
+    then = a.get("then")
+    if then is not None:
+        then = _canonical_metric(origin, then, spec.target)
+        if then not in spec.metrics:
+            raise InputError(f"{w}.then: {then!r} is not in sweep.metrics")
+    return Analysis(kind="best", name=name, by=by, metric=metric, sense=given[0], stat=stat,
+                    then=then)

@@ -6,7 +6,14 @@
   path, relative to the table's folder).
 * ``kind = "share"``: per value of ``by`` (a path or a list of paths, optional), the share of
   ok runs whose ``metric`` is ``< below`` (or ``> above``), with its 95 % Wilson score interval
-  (:func:`scipy.stats.binomtest`).
+  (:func:`scipy.stats.binomtest`); ``plot`` (a PNG path): the metric's distribution in each
+  group (empirical CDF) with the threshold.
+* ``kind = "best"``: the candidates are the ``by`` points of the grid (the constants being
+  tuned); each one's ``metric`` is aggregated over its runs by ``stat`` (``min``, ``max``,
+  ``mean``, ``median``: with ``[random]``, the same rigs for every candidate), and the
+  candidates are ranked by it (``maximize``/``minimize``); ``then`` (a cost metric: the
+  smaller its mean, the better) breaks ties within 1e-3 of the best. A candidate with a
+  failed run ranks last (its aggregate is NaN: a tuning that breaks a rig is not a tuning).
 
 ``hmt-mj sweep`` prints them and writes ``FILE.analysis.json``.
 """
@@ -64,7 +71,9 @@ def analyse(spec: SweepSpec, table: Any, *, out_dir: str | Path | None = None
         value, NaN if none passes), ``monotone`` (every larger grid value passes too),
         ``compare`` (mean of that metric over the group), ``difference`` = found − compare,
         ``within_tolerance``. A share row: the ``by`` values, ``n`` (ok runs), ``n_event``,
-        ``share``, ``ci95_low``, ``ci95_high``, ``n_error`` (failed runs, not counted).
+        ``share``, ``ci95_low``, ``ci95_high``, ``n_error`` (failed runs, not counted). A best
+        row (best first): the ``by`` values, ``n``, ``n_error``, ``"STAT METRIC"``, ``"mean
+        THEN"``, ``rank``.
     """
     rows = table if isinstance(table, list) else table.to_pylist()
     results = []
@@ -72,7 +81,9 @@ def analyse(spec: SweepSpec, table: Any, *, out_dir: str | Path | None = None
         groups = _groups(rows, a.by)
         res_rows: list[dict[str, Any]] = []
         plot = None
-        if a.kind == "share":
+        if a.kind == "best":
+            definition, res_rows = _best(a, groups)
+        elif a.kind == "share":
             op = "<" if a.sense == "below" else ">"
             definition = f"share of ok runs with {a.metric} {op} {a.threshold:g}"
             for key, grp in groups.items():
@@ -84,6 +95,8 @@ def analyse(spec: SweepSpec, table: Any, *, out_dir: str | Path | None = None
                                  "n_event": ev, "share": ev / len(ok) if ok else math.nan,
                                  "ci95_low": lo, "ci95_high": hi,
                                  "n_error": len(grp) - len(ok)})
+            if a.plot is not None:
+                plot = str(_plot_share(a, groups, res_rows, Path(out_dir or ".") / a.plot))
         else:
             op = ">=" if a.sense == "at_least" else "<="
             definition = (f"smallest {a.search} with {a.metric} {op} {a.threshold:g} "
@@ -114,6 +127,76 @@ def analyse(spec: SweepSpec, table: Any, *, out_dir: str | Path | None = None
         results.append({"name": a.name, "kind": a.kind, "definition": definition,
                         "rows": res_rows, "plot": plot})
     return results
+
+
+_STAT = {"min": np.min, "max": np.max, "mean": np.mean, "median": np.median}
+
+
+def _best(a: Analysis, groups: Mapping[tuple[Any, ...], Sequence[Mapping[str, Any]]]
+          ) -> tuple[str, list[dict[str, Any]]]:
+    """Rank the candidates of a ``best`` analysis (module docstring); rows best first."""
+    sign = 1.0 if a.sense == "maximize" else -1.0
+    rows = []
+    for key, grp in groups.items():
+        failed = sum(1 for r in grp if r["status"] != STATUS_OK)
+        vals = np.asarray([r[a.metric] for r in grp], dtype=float)
+        agg = math.nan if failed or not len(vals) else float(_STAT[a.stat](vals))
+        row = {**dict(zip(a.by, key, strict=True)), "n": len(grp), "n_error": failed,
+               f"{a.stat} {a.metric}": agg}
+        if a.then is not None:
+            t = np.asarray([r[a.then] for r in grp], dtype=float)
+            row[f"mean {a.then}"] = math.nan if failed else float(np.mean(t))
+        rows.append(row)
+    score = [sign * r[f"{a.stat} {a.metric}"] for r in rows]
+    top = max((s for s in score if not math.isnan(s)), default=math.nan)
+
+    def order(i: int) -> tuple[float, float]:
+        s = score[i]
+        if math.isnan(s):
+            return (math.inf, math.inf)
+        if a.then is not None and s >= top - 1e-3 * max(1.0, abs(top)):
+            return (0.0, rows[i][f"mean {a.then}"])  # tied: the smaller cost decides
+        return (1.0, -s)
+
+    ranked = [rows[i] for i in sorted(range(len(rows)), key=order)]
+    for k, r in enumerate(ranked):
+        r["rank"] = k + 1
+    goal = "largest" if a.sense == "maximize" else "smallest"
+    tie = f", ties (1e-3) by the smallest mean {a.then}" if a.then else ""
+    definition = (f"candidates ({', '.join(a.by)}) ranked by the {goal} {a.stat} of "
+                  f"{a.metric} over their runs{tie}")
+    return definition, ranked
+
+
+def _plot_share(a: Analysis, groups: Mapping[tuple[Any, ...], Sequence[Mapping[str, Any]]],
+                rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
+    """Plot a share: the empirical CDF of the metric in each group, the threshold, the shares."""
+    import matplotlib  # heavy: only when plotting
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    op = "<" if a.sense == "below" else ">"
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for (key, grp), row in zip(groups.items(), rows, strict=True):
+        x = np.sort([r[a.metric] for r in grp if r["status"] == STATUS_OK])
+        if not len(x):
+            continue
+        label = ", ".join(str(k) for k in key) if key else "all runs"
+        ax.step(x, np.arange(1, len(x) + 1) / len(x), where="post",
+                label=f"{label}: {op} {a.threshold:g} in {100 * row['share']:.1f} % "
+                      f"[{100 * row['ci95_low']:.1f}, {100 * row['ci95_high']:.1f}] of {row['n']}")
+    ax.axvline(a.threshold, color="k", lw=0.8, ls="--")
+    ax.set_xlabel(a.metric)
+    ax.set_ylabel("share of runs ≤ x")
+    ax.set_title(a.name)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def _plot_search(a: Analysis, rows: Sequence[Mapping[str, Any]], path: Path) -> Path:

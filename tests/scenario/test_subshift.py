@@ -7,7 +7,7 @@ import json
 import pytest
 
 from hmt_mj.cli.main import main
-from hmt_mj.experiments.scenarios import SCENARIOS
+from hmt_mj.experiments.scenarios import SCENARIOS, launch_run, shift_summary
 from hmt_mj.params import Params
 
 P = Params()
@@ -96,8 +96,8 @@ def test_leakage_correction_raises_the_worst_launch_shift(launch):
 def test_preload_tcu_holds_the_load_through_the_launch(launch):
     """issue 14 point 2 on the launch: with the HSU pre-loaded during the overlap
     (controllers/preload.py) every sub-shift keeps the output torque ≥ 0.90 × load (measured
-    0.94 and 0.92), with peak-to-peak and peak jerk no worse than the paper's TCU on the same
-    shift and the on-coming lock-up no later."""
+    0.966 and 0.981), with peak-to-peak and peak jerk no worse than the paper's TCU on the same
+    shift (58 against 235 N·m and 39 against 128 N·m) and the on-coming lock-up no later."""
     paper, new = launch.metrics["paper"], launch.metrics["preload"]
     assert new["n_shifts"] == 2 and new["final_range"] == 3
     assert new["final_speed_kmh"] == pytest.approx(15.0, abs=0.2)
@@ -108,6 +108,21 @@ def test_preload_tcu_holds_the_load_through_the_launch(launch):
         assert new[f"{sh} shift_duration_s"] <= paper[f"{sh} shift_duration_s"] + 1e-9, sh
 
 
+def test_arrival_at_the_shift_point_holds_a_light_load():
+    """issue 14 point 3's light end (50 N·m): the launch's inertia torque is then as large as
+    the load, and stopping it within one period at the stroke limit (the paper's approach)
+    rings the driveline below 0.8 × load in the 2→3 (measured 0.77); arriving at the shift
+    point with the reference (controllers/preload.py element 4) keeps both floors above 0.9
+    (measured 0.94 and 0.94)."""
+    def floors(**kw):
+        m = shift_summary(launch_run(P, load_nm=50.0, duration_s=12.0, preload=True, **kw))
+        return m["1→2 min_torque_ratio"], m["2→3 min_torque_ratio"]
+
+    with_arrival, without = floors(), floors(arrival=False)
+    assert min(with_arrival) >= 0.90
+    assert without[1] < 0.80
+
+
 def test_downshifts_have_no_interruption():
     o = SCENARIOS["downshift-321"].run(P)
     paper, new = o.metrics["paper"], o.metrics["preload"]
@@ -115,11 +130,13 @@ def test_downshifts_have_no_interruption():
         # issue 14 point 2 on the deceleration, as far as it is met (docs/preload.md): the
         # pre-loading TCU's torque floor, peak-to-peak and jerk are better than the paper's and
         # its lock-up no later. Not asserted: ≥ 0.90 × load. While the vehicle decelerates at
-        # 1 km/h/s the output torque before the shift is only 0.72-0.74 × load (the inertia
-        # torque J·a), and the floor, 0.63-0.66 × load, is 0.85-0.88 of that torque, set by the
-        # speed reference's catch-up after the hold
+        # 1 km/h/s the output torque is only 0.72-0.74 × load (the inertia torque J·a takes
+        # 0.27 × load per km/h/s); the floor, 0.65-0.66 × load, is set after the hold, while
+        # the vehicle rejoins its target (docs/preload.md)
+        # (the dip depth, measured from the torque before the command, is not compared: the
+        # arrival stops the deceleration before the shift and so raises that torque from 0.73
+        # to 0.98 × load; the floor against the load is what the issue asks)
         assert new[f"{sh} min_torque_ratio"] > paper[f"{sh} min_torque_ratio"], sh
-        assert new[f"{sh} dip_depth"] < paper[f"{sh} dip_depth"], sh
         assert new[f"{sh} peak_to_peak_nm"] <= paper[f"{sh} peak_to_peak_nm"], sh
         assert new[f"{sh} peak_jerk_m_s3"] <= paper[f"{sh} peak_jerk_m_s3"], sh
         assert new[f"{sh} shift_duration_s"] <= paper[f"{sh} shift_duration_s"] + 1e-9, sh
