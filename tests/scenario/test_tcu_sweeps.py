@@ -5,7 +5,9 @@ Numbers found when this was written (``examples/tcu-monte-carlo.toml``, 200 rigs
 fill and dump time ±10 %, HSU leakage ±20 %, load 50–400 N·m, both TCUs on the nominal rig):
 sub-shifts holding more than 0.8 × load, paper's TCU 1→2 172/200 (0.86, Wilson 0.81–0.90),
 2→3 0/200; pre-loading TCU 200/200 for each (0.981–1.000); its worst floor over the 400
-shifts 0.925 × load.
+shifts 0.825 × load (a 1→2 on a rig whose HSU is 19 % tighter than the TCU believes).
+Tuning (``examples/preload-tuning.toml``, 30 candidates × 12 rigs): the winner's worst-rig
+floor 0.941; kiss matching 0.5–0.7 within 0.002 of it, from 0.8 down to 0.75.
 """
 
 from __future__ import annotations
