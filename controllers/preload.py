@@ -42,10 +42,14 @@ switchable:
    carries almost nothing), at the latest ``release_timeout_s`` after the paper's torque-balance
    time; the stroke hold is moved by the same time, so the pack still opens inside it.
 3. **Kiss matching** (``kiss_match``): before the on-coming pack touches, the held stroke goes
-   ``kiss_match`` of the way to the old range's point at its pressure (where the motor turns at
-   the synchronous speed and the pack meets no slip), ramped in over ``kiss_match_ramp_s``: a
+   ``kiss_match`` of the way to the old range's zero-slip point (where the motor turns at the
+   synchronous speed and the pack meets no slip), ramped in over ``kiss_match_ramp_s``: a
    step of the stroke is a step of the vehicle's speed, whose inertia torque rings the
-   driveline at the command.
+   driveline at the command. The zero-slip point is measured, not predicted: ``s_sync`` plus
+   the HSU's volumetric slip in stroke at the command, the measured stroke less the stroke the
+   measured motor speed corresponds to on an ideal unit (``ω_m·D_m/(D_p·i_ep·ω_in)``), low-
+   passed; on the nominal rig it equals ``C_L·ΔP_off/(D_p·ω_p)`` to 1e-4 of itself, on a rig
+   whose HSU is tighter or leakier than the TCU believes it is that rig's own.
 4. **Arrival at the shift point** (``arrival``): the paper's TCU lets its speed reference run
    past the synchronous speed by a margin while the stroke is already clipped at the span's
    edge; the vehicle's acceleration stops within one period and the inertia torque it carried
@@ -115,6 +119,8 @@ class PreloadTcu(LaunchTcu):
         self._timeout = c.release_timeout_s
         self._ki = c.pressure_ki_1_s
         self._kiss_ramp_s = c.kiss_match_ramp_s
+        h = params.hsu
+        self._motor_per_stroke = h.disp_motor_m3_rad / (h.disp_pump_max_m3_rad * params.gears.i_ep)
         self._clutch = params.clutch
         super().__init__(params, stroke, **kw)
         # the reference's goal lies this far beyond the synchronous speed (km/h): it crosses
@@ -131,6 +137,7 @@ class PreloadTcu(LaunchTcu):
         self._integ_s = 0.0
         self._t_balance = math.inf
         self._p_lp = math.nan
+        self._slip_lp = math.nan
         self._t_cmd = math.nan
         self._gap_kmh = 0.0
 
@@ -140,6 +147,13 @@ class PreloadTcu(LaunchTcu):
         # rings with the driveline: one period's sample may be off by half)
         p = self._p_lp
         self._p_lp = obs.p_hsu_pa if math.isnan(p) else p + self._alpha * (obs.p_hsu_pa - p)
+        # the HSU's volumetric slip in stroke: the measured stroke less the one the measured
+        # motor speed corresponds to on an ideal unit (C_L·ΔP/(D_p·ω_p) plus the compliance's
+        # flow), low-passed the same way
+        w_in = max(obs.w_in_rad_s, 1.0)
+        slip = obs.istroke - obs.w_motor_rad_s * self._motor_per_stroke / w_in
+        q = self._slip_lp
+        self._slip_lp = slip if math.isnan(q) else q + self._alpha * (slip - q)
 
     def _shift_due(self, k: int, v_dec: float, v_target: float, w_in: float
                    ) -> tuple[bool, bool]:
@@ -179,6 +193,7 @@ class PreloadTcu(LaunchTcu):
         self._integ_s = 0.0
         self._t_balance = self.seq.t_release
         self._t_cmd = t_s
+        self._slip_at_cmd = self._slip_lp
 
     def _before_sequence(self, t_s: float, obs: Observation) -> None:
         seq = self.seq
@@ -208,7 +223,10 @@ class PreloadTcu(LaunchTcu):
                 # at the synchronous speed and the on-coming pack meets no slip (the pressure
                 # at the command, not the present one: the stroke moves the pressure through
                 # the vehicle's acceleration, and following it would feed that back)
-                s_off = s_sync + leakage_stroke_offset(self.p, self._dp_off, w_in)
+                if math.isnan(self._slip_at_cmd):  # no measurement yet: the declared leakage
+                    s_off = s_sync + leakage_stroke_offset(self.p, self._dp_off, w_in)
+                else:  # measured: whatever the rig's leakage really is
+                    s_off = s_sync + self._slip_at_cmd
                 # ramped in, not stepped: a step of the stroke is a step of the vehicle's
                 # speed, whose inertia torque rings the driveline at the command
                 ramp = min(1.0, (t_s - self._t_cmd + self.period_s) / self._kiss_ramp_s)

@@ -651,23 +651,22 @@ class PreloadParams(ParamsBase):
         "valve opens whatever the pressure (the nominal shifts release 0.19-0.21 s after it)",
         "s", lo=0.0)
     kiss_match: float = sourced(
-        0.7, "tuned: examples/preload-tuning.toml (hmt-mj sweep, 30 candidates x 12 rigs, the "
-        "largest worst-rig torque floor, ties by peak-to-peak; docs/preload.md): share of the way "
-        "from the leakage-corrected hold to the stroke at which the on-coming pack meets no slip "
-        "at its kiss; 0.5-0.7 give the same floor (0.939-0.941) and 0.7 the smallest "
-        "peak-to-peak, from 0.8 the pack grabs at the kiss and the worst rig falls to 0.75", "1",
-        lo=0.0, hi=1.0)
+        0.9, "tuned: examples/preload-tuning.toml (hmt-mj sweep, 30 candidates x 12 rigs, the "
+        "largest worst-rig torque floor over the candidate and its grid neighbours, ties by "
+        "peak-to-peak; docs/preload.md): share of the way from the leakage-corrected hold to "
+        "the measured zero-slip point of the on-coming pack; 0.6-0.9 give the same floor "
+        "(0.940-0.942) and 0.9 the smallest peak-to-peak, full matching with the 0.2 s ramp "
+        "falls to 0.65", "1", lo=0.0, hi=1.0)
     rejoin_rate_kmh_s: float = sourced(
         0.45, "chosen on the deceleration 12 -> 2 km/h (docs/preload.md): the largest torque "
-        "floor at which the vehicle still ends on the target (0.3 km/h/s: floors 0.660/0.671 "
-        "but 2.66 km/h at the end; 0.45: 0.652/0.661 and 2.00; 0.6: 0.644/0.650): after the "
+        "floor at which the vehicle still ends on the target (0.3 km/h/s: floors 0.661/0.669 "
+        "but 3.09 km/h at the end; 0.45: 0.653/0.666 and 2.00; 0.6: 0.645/0.647): after the "
         "stroke hold a gap the vehicle must lose speed to close closes at this rate on top of "
         "the target's own; the paper's TCU closes it at up to 1.5 km/h/s, whose extra "
         "deceleration takes 0.27 × load per km/h/s off the output torque at 120 N·m",
         "km/h/s", lo=0.0, lo_open=True)
     kiss_match_ramp_s: float = sourced(
-        0.2, "tuned: examples/preload-tuning.toml (of 0.15, 0.2 s; 0.1 s in a first grid gave a "
-        "larger peak-to-peak; docs/preload.md): the "
+        0.15, "tuned: examples/preload-tuning.toml (of 0.15, 0.2 s; docs/preload.md): the "
         "kiss-matching stroke is ramped in over this time from the command (a step of the stroke "
         "steps the vehicle's speed and its inertia torque rings the driveline); it must end "
         "before the kiss (0.245 s after the command on the nominal clutch)", "s",
@@ -678,7 +677,7 @@ class PreloadParams(ParamsBase):
         "held pressure by ∓17-20 %); 10/s settles in about 0.1 s against the locked HSU's "
         "V/(β·C_L) = 28 ms (docs/preload.md)", "1/s", lo=0.0)
     arrival_accel_kmh_s: float = sourced(
-        0.05, "tuned: examples/preload-tuning.toml (of 0.025, 0.05, 0.1 km/h/s; docs/preload.md): "
+        0.025, "tuned: examples/preload-tuning.toml (of 0.025, 0.05, 0.1 km/h/s; docs/preload.md): "
         "the speed reference's acceleration left when it reaches the synchronous speed and the "
         "shift is commanded (the reference approaches the shift point instead of running into "
         "the stroke limit): the stroke hold then stops the vehicle from this acceleration, not "

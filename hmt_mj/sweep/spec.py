@@ -280,6 +280,8 @@ class Analysis:
     """``best``: how the metric is aggregated over a candidate's runs (``BEST_STATS``)."""
     then: str | None = None
     """``best``: a cost metric (smaller mean is better) that breaks ties within 1e-3."""
+    neighbours: bool = False
+    """``best``: score a candidate by the worst of its own and its grid neighbours' aggregate."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -661,7 +663,8 @@ _ANALYSIS_KEYS = {
     "threshold-search": ("kind", "name", "by", "search", "metric", "at_least", "at_most",
                          "compare", "tolerance", "plot"),
     "share": ("kind", "name", "by", "metric", "below", "above", "plot"),
-    "best": ("kind", "name", "by", "metric", "stat", "maximize", "minimize", "then"),
+    "best": ("kind", "name", "by", "metric", "stat", "maximize", "minimize", "then",
+             "neighbours"),
 }
 BEST_STATS = ("min", "max", "mean", "median")
 """How a ``best`` analysis aggregates a metric over the runs of one candidate."""
@@ -747,5 +750,8 @@ def _parse_best(origin: str, w: str, a: dict[str, Any], spec: SweepSpec, name: s
         then = _canonical_metric(origin, then, spec.target)
         if then not in spec.metrics:
             raise InputError(f"{w}.then: {then!r} is not in sweep.metrics")
+    nb = a.get("neighbours", False)
+    if not isinstance(nb, bool):
+        raise InputError(f"{w}.neighbours: expected true or false, got {nb!r}")
     return Analysis(kind="best", name=name, by=by, metric=metric, sense=given[0], stat=stat,
-                    then=then)
+                    then=then, neighbours=nb)

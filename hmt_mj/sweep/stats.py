@@ -14,6 +14,9 @@
   candidates are ranked by it (``maximize``/``minimize``); ``then`` (a cost metric: the
   smaller its mean, the better) breaks ties within 1e-3 of the best. A candidate with a
   failed run ranks last (its aggregate is NaN: a tuning that breaks a rig is not a tuning).
+  With ``neighbours = true`` a candidate is scored by the worst aggregate of itself and its
+  grid neighbours (one grid step along one ``by`` path): a constant on a plateau beats one on
+  a ridge beside a cliff, since the rig it will meet is not one it was tuned on.
 
 ``hmt-mj sweep`` prints them and writes ``FILE.analysis.json``.
 """
@@ -129,6 +132,30 @@ def analyse(spec: SweepSpec, table: Any, *, out_dir: str | Path | None = None
     return results
 
 
+def _neighbourhood(a: Analysis, keys: Sequence[tuple[Any, ...]], score: Sequence[float]
+                   ) -> list[float]:
+    """Each candidate's signed score replaced by the worst of its own and its neighbours'.
+
+    Neighbours: the candidates one grid step away along one ``by`` path (NaN, a candidate
+    with a failed rig, makes its neighbours NaN too).
+    """
+    values = [sorted({k[i] for k in keys}) for i in range(len(a.by))]
+    where = {tuple(vals.index(v) for vals, v in zip(values, key, strict=True)): j
+             for j, key in enumerate(keys)}
+    out = list(score)
+    for pos, j in where.items():
+        for d in range(len(pos)):
+            for step in (-1, 1):
+                nb = where.get(pos[:d] + (pos[d] + step,) + pos[d + 1:])
+                if nb is None:
+                    continue
+                if math.isnan(score[nb]) or math.isnan(out[j]):
+                    out[j] = math.nan
+                else:
+                    out[j] = min(out[j], score[nb])
+    return out
+
+
 _STAT = {"min": np.min, "max": np.max, "mean": np.mean, "median": np.median}
 
 
@@ -148,6 +175,10 @@ def _best(a: Analysis, groups: Mapping[tuple[Any, ...], Sequence[Mapping[str, An
             row[f"mean {a.then}"] = math.nan if failed else float(np.mean(t))
         rows.append(row)
     score = [sign * r[f"{a.stat} {a.metric}"] for r in rows]
+    if a.neighbours:
+        score = _neighbourhood(a, list(groups), score)
+        for r, sc in zip(rows, score, strict=True):
+            r[f"worst of neighbours {a.stat} {a.metric}"] = sign * sc
     top = max((s for s in score if not math.isnan(s)), default=math.nan)
 
     def order(i: int) -> tuple[float, float]:
@@ -162,6 +193,7 @@ def _best(a: Analysis, groups: Mapping[tuple[Any, ...], Sequence[Mapping[str, An
     for k, r in enumerate(ranked):
         r["rank"] = k + 1
     goal = "largest" if a.sense == "maximize" else "smallest"
+    goal += " (the worst of the candidate and its grid neighbours)" if a.neighbours else ""
     tie = f", ties (1e-3) by the smallest mean {a.then}" if a.then else ""
     definition = (f"candidates ({', '.join(a.by)}) ranked by the {goal} {a.stat} of "
                   f"{a.metric} over their runs{tie}")

@@ -96,8 +96,8 @@ def test_leakage_correction_raises_the_worst_launch_shift(launch):
 def test_preload_tcu_holds_the_load_through_the_launch(launch):
     """issue 14 point 2 on the launch: with the HSU pre-loaded during the overlap
     (controllers/preload.py) every sub-shift keeps the output torque ≥ 0.90 × load (measured
-    0.966 and 0.981), with peak-to-peak and peak jerk no worse than the paper's TCU on the same
-    shift (58 against 235 N·m and 39 against 128 N·m) and the on-coming lock-up no later."""
+    0.968 and 0.977), with peak-to-peak and peak jerk no worse than the paper's TCU on the same
+    shift (42 against 235 N·m and 39 against 128 N·m) and the on-coming lock-up no later."""
     paper, new = launch.metrics["paper"], launch.metrics["preload"]
     assert new["n_shifts"] == 2 and new["final_range"] == 3
     assert new["final_speed_kmh"] == pytest.approx(15.0, abs=0.2)
@@ -113,7 +113,7 @@ def test_arrival_at_the_shift_point_holds_a_light_load():
     the load, and stopping it within one period at the stroke limit (the paper's approach)
     rings the driveline below 0.8 × load in the 2→3 (measured 0.77); arriving at the shift
     point with the reference (controllers/preload.py element 4) keeps both floors above 0.9
-    (measured 0.94 and 0.94)."""
+    (measured 0.94 and 0.96)."""
     def floors(**kw):
         m = shift_summary(launch_run(P, load_nm=50.0, duration_s=12.0, preload=True, **kw))
         return m["1→2 min_torque_ratio"], m["2→3 min_torque_ratio"]
@@ -121,6 +121,20 @@ def test_arrival_at_the_shift_point_holds_a_light_load():
     with_arrival, without = floors(), floors(arrival=False)
     assert min(with_arrival) >= 0.90
     assert without[1] < 0.80
+
+
+def test_kiss_matching_needs_no_knowledge_of_the_leakage():
+    """issue 14 point 3's weakest rigs: an HSU 19 % tighter than the TCU believes (the Monte
+    Carlo's rig 289: 2.44e-12 m³/(s·Pa), 159 N·m). The kiss matching's zero-slip point is
+    measured (stroke less the ideal stroke of the measured motor speed), so the on-coming pack
+    still meets a small slip in the driving direction and the 1→2 holds above 0.95 × load
+    (measured 0.981; 0.825 when the point was predicted from the declared leakage)."""
+    rig = P.replace({"hsu": {"leakage_m3_s_pa": 0.81 * P.hsu.leakage_m3_s_pa},
+                     "clutch": {"mu": 0.1048, "fill_time_s": 0.1617, "a_dis_s": 0.0773}})
+    m = shift_summary(launch_run(rig, load_nm=159.0, duration_s=12.0, tcu_params=P,
+                                 preload=True))
+    assert m["1→2 min_torque_ratio"] >= 0.95
+    assert m["2→3 min_torque_ratio"] >= 0.95
 
 
 def test_downshifts_have_no_interruption():

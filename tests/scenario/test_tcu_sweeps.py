@@ -131,6 +131,22 @@ def test_best_analysis_ranks_candidates_by_their_worst_rig():
     assert math.isnan(res["rows"][3]["min worst min_torque_ratio"])
 
 
+def test_best_analysis_with_neighbours_keeps_away_from_a_cliff():
+    """With ``neighbours = true`` a candidate scores the worst of itself and the candidates one
+    grid step away: the best own floor beside a cliff loses to a plateau."""
+    spec = _parse(BEST.replace('metrics = ["worst min_torque_ratio"]',
+                               'metrics = ["worst min_torque_ratio", "worst peak_to_peak_nm"]')
+                  .replace("[0.25, 0.5]", "[0.25, 0.5, 0.75]").replace("[1.5, 2.0]", "[2.0]")
+                  + "neighbours = true\n")
+    rows = [_row(0.25, 2.0, 0.93, 100.0), _row(0.5, 2.0, 0.95, 100.0),
+            _row(0.75, 2.0, 0.40, 100.0)]
+    (res,) = sweep.analyse(spec, rows)
+    # 0.5 has the best own floor (0.95) but sits beside the cliff at 0.75 (0.40): 0.25 wins
+    assert [r["preload.kiss_match"] for r in res["rows"]] == [0.25, 0.5, 0.75]
+    assert res["rows"][0]["worst of neighbours min worst min_torque_ratio"] == 0.93
+    assert res["rows"][1]["worst of neighbours min worst min_torque_ratio"] == 0.40
+
+
 def test_share_analysis_plots_both_distributions(tmp_path):
     spec = _parse(LAUNCH + "[grid]\nscenario.controller = ['paper', 'preload']\n"
                   "[[analysis]]\nkind = 'share'\nby = 'scenario.controller'\n"
@@ -176,6 +192,7 @@ def test_tuned_preload_constants_come_from_the_tuning_sweep():
     spec = sweep.parse_spec(data, origin="preload-tuning.toml")
     (best,) = spec.analyses
     assert best.kind == "best" and best.stat == "min" and best.sense == "maximize"
+    assert best.neighbours
     grid = dict(spec.grid)
     for path in best.by:
         value, meta = path_field(path)
