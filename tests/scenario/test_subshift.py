@@ -127,8 +127,8 @@ def test_kiss_matching_needs_no_knowledge_of_the_leakage():
     """issue 14 point 3's weakest rigs: an HSU 19 % tighter than the TCU believes (the Monte
     Carlo's rig 289: 2.44e-12 m³/(s·Pa), 159 N·m). The kiss matching's zero-slip point is
     measured (stroke less the ideal stroke of the measured motor speed), so the on-coming pack
-    still meets a small slip in the driving direction and the 1→2 holds above 0.95 × load
-    (measured 0.981; 0.825 when the point was predicted from the declared leakage)."""
+    still meets almost no slip and the 1→2 holds above 0.95 × load (measured 0.982; 0.825
+    when the point was predicted from the declared leakage)."""
     rig = P.replace({"hsu": {"leakage_m3_s_pa": 0.81 * P.hsu.leakage_m3_s_pa},
                      "clutch": {"mu": 0.1048, "fill_time_s": 0.1617, "a_dis_s": 0.0773}})
     m = shift_summary(launch_run(rig, load_nm=159.0, duration_s=12.0, tcu_params=P,

@@ -5,9 +5,10 @@ Numbers found when this was written (``examples/tcu-monte-carlo.toml``, 200 rigs
 fill and dump time ±10 %, HSU leakage ±20 %, load 50–400 N·m, both TCUs on the nominal rig):
 sub-shifts holding more than 0.8 × load, paper's TCU 1→2 172/200 (0.86, Wilson 0.81–0.90),
 2→3 0/200; pre-loading TCU 200/200 for each (0.981–1.000); its worst floor over the 400
-shifts 0.825 × load (a 1→2 on a rig whose HSU is 19 % tighter than the TCU believes).
+shifts 0.934 × load (a 1→2 at 54 N·m; before the kiss matching measured its zero-slip point,
+0.825 on a rig whose HSU is 19 % tighter than the TCU believes).
 Tuning (``examples/preload-tuning.toml``, 30 candidates × 12 rigs): the winner's worst-rig
-floor 0.941; kiss matching 0.5–0.7 within 0.002 of it, from 0.8 down to 0.75.
+floor 0.941 (0.941 over its grid neighbourhood); full kiss matching with the 0.2 s ramp 0.65.
 """
 
 from __future__ import annotations
