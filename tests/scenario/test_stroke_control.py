@@ -63,12 +63,14 @@ def test_with_compensator_settles_within_0p005(steps):
     assert steps.metrics["with"]["mean_plateau_s"] < 0.05  # no plateau
 
 
+@pytest.mark.slow  # 30 s simulated; the steps check the compensator fast
 def test_ramp10_compensator_cuts_rms_to_a_third(ramp10):
     # issue 3: on the 10 s ramp the RMS error with the compensator is <= 1/3 of without
     with_, without = ramp10.metrics["with"], ramp10.metrics["without"]
     assert with_["rms_error"] <= without["rms_error"] / 3.0
 
 
+@pytest.mark.slow  # 30 s simulated; the steps check the compensator fast
 def test_ramp10_error_grows_at_the_reversals(ramp10):
     # paper Fig 11: the error grows where the command reverses at ±1 (the dead band): the
     # compensated RMS error within 0.5 s of a reversal is several times that elsewhere

@@ -108,6 +108,7 @@ def test_preload_tcu_holds_the_load_through_the_launch(launch):
         assert new[f"{sh} shift_duration_s"] <= paper[f"{sh} shift_duration_s"] + 1e-9, sh
 
 
+@pytest.mark.slow  # 2 launches; the launch tests check the TCU fast
 def test_arrival_at_the_shift_point_holds_a_light_load():
     """issue 14 point 3's light end (50 N·m): the launch's inertia torque is then as large as
     the load, and stopping it within one period at the stroke limit (the paper's approach)
@@ -123,6 +124,7 @@ def test_arrival_at_the_shift_point_holds_a_light_load():
     assert without[1] < 0.80
 
 
+@pytest.mark.slow  # a launch; the launch tests check the TCU fast
 def test_kiss_matching_needs_no_knowledge_of_the_leakage():
     """issue 14 point 3's weakest rigs: an HSU 19 % tighter than the TCU believes (the Monte
     Carlo's rig 289: 2.44e-12 m³/(s·Pa), 159 N·m). The kiss matching's zero-slip point is
@@ -137,6 +139,7 @@ def test_kiss_matching_needs_no_knowledge_of_the_leakage():
     assert m["2→3 min_torque_ratio"] >= 0.95
 
 
+@pytest.mark.slow  # 3 × 14 s simulated; the launch tests check the three TCUs fast
 def test_downshifts_have_no_interruption():
     o = SCENARIOS["downshift-321"].run(P)
     paper, new = o.metrics["paper"], o.metrics["preload"]

@@ -212,6 +212,7 @@ def test_failed_run_recorded_and_sweep_goes_on(small_runs):
             assert r["1→2 min_torque_ratio"] >= 0.8
 
 
+@pytest.mark.slow  # a Dask cluster's start-up; the local pool is checked fast
 def test_dask_local_cluster_gives_identical_rows(small_runs):
     pytest.importorskip("distributed")
     s, d, out = small_runs
