@@ -946,11 +946,18 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     steps: list[Step] = []
     step_d = base_d
     remaining = list(cands)
+    # every model fitted on the way, by its set of effects: the masking check's reduced models
+    # are among them whenever a step fitted that set (the last effect's is the baseline of
+    # its step, whatever the number of effects)
+    fits_by_set: dict[frozenset[str], dict[str, Any]] = {frozenset(): base_d}
     while True:
         k = len(steps)
         ranked, raw, screens = _select(remaining, step_d, m_eff, outs_of, k, say)
         replays["screen"] += int(sum(sc["n_sims"] for sc in screens))
         replays["fit"] += int(sum(d.get("n_sims", 0) for d in raw.values()))
+        for c, d in raw.items():
+            if d.get("ok"):
+                fits_by_set[frozenset((*accepted, c))] = d
         best = ranked[0] if ranked and ranked[0].accepted else None
         steps.append(Step(index=k, effects=tuple(accepted),
                           baseline=_candidate(step_d, _label(accepted), None, m_eff, ()),
@@ -972,6 +979,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
             raise SimulationError(f"diagnose: the refit with {_label(accepted)} failed: "
                                   f"{step_d.get('message')}")
         _CTX["values"].update(_values(step_d))
+        fits_by_set[frozenset(accepted)] = step_d
         if len(accepted) >= MAX_EFFECTS or not remaining:
             steps.append(Step(index=k + 1, effects=tuple(accepted),
                               baseline=_candidate(step_d, _label(accepted), None, m_eff, ()),
@@ -981,7 +989,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     masked: list[dict[str, Any]] = []
     while len(accepted) >= 2:
         with _no_search():  # the reduced models start at the final values
-            drops = _masking(accepted, step_d, m_eff, outs_of, workers)
+            drops = _masking(accepted, step_d, m_eff, outs_of, workers, fits_by_set)
         replays["masking"] += int(sum(m["n_sims"] for m in drops))
         failing = [m for m in drops if m["reasons"]]
         if not failing:
@@ -1154,23 +1162,40 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
 
 
 def _masking(accepted: Sequence[str], full_d: Mapping[str, Any], m_eff: float,
-             outs_of: Mapping[str, tuple[str, ...]], workers: int) -> list[dict[str, Any]]:
+             outs_of: Mapping[str, tuple[str, ...]], workers: int,
+             fitted: Mapping[frozenset[str], Mapping[str, Any]] | None = None
+             ) -> list[dict[str, Any]]:
     """Refit the final set without each accepted effect; score the effect against the rest.
+
+    A reduced model the forward selection already fitted (``fitted``: fits by their set of
+    effects; the same parameters on the same data) is taken from there, not fitted again
+    (``n_sims`` 0, ``reused`` True): the last effect's reduced model is the baseline of the
+    step that accepted it, and with two effects the first one's is the other's fit in the
+    first step.
 
     Returns one entry per effect: ``name``, the rule's ``reasons`` it fails against the
     others (empty: it stays), ``gain_cv``, ``delta_bic``, ``output_gain``, ``n_sims`` and the
     reduced model's ``fit`` (the baseline if the effect is dropped).
     """
     rests = [tuple(e for e in accepted if e != name) for name in accepted]
-    pool = _pool(min(workers, len(rests)))
+    known = fitted or {}
+    fits: list[dict[str, Any] | None] = []
+    for r in rests:
+        d = known.get(frozenset(r))
+        fits.append(None if d is None or not d.get("ok") else
+                    {**d, "name": None, "effects": list(r), "n_sims": 0, "reused": True})
+    todo = [r for r, d in zip(rests, fits, strict=True) if d is None]
+    pool = _pool(min(workers, len(todo))) if todo else None
     try:
         if pool is None:
-            fits = [_fit_model(None, None, r) for r in rests]
+            new = [_fit_model(None, None, r) for r in todo]
         else:
-            fits = list(pool.map(_fit_model, [None] * len(rests), [None] * len(rests), rests))
+            new = list(pool.map(_fit_model, [None] * len(todo), [None] * len(todo), todo))
     finally:
         if pool is not None:
             pool.shutdown()
+    it = iter(new)
+    fits = [d if d is not None else next(it) for d in fits]
     out = []
     for name, red in zip(accepted, fits, strict=True):
         if not red.get("ok"):
@@ -1184,7 +1209,7 @@ def _masking(accepted: Sequence[str], full_d: Mapping[str, Any], m_eff: float,
         out.append({"name": name, "reasons": why, "gain_cv": c.gain_cv,
                     "delta_bic": c.delta_bic, "output_gain": c.output_gain,
                     "n_sims": int(red.get("n_sims", 0)), "fit": red,
-                    "without": list(red["effects"])})
+                    "without": list(red["effects"]), "reused": bool(red.get("reused"))})
     return out
 
 

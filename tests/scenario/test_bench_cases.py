@@ -114,6 +114,11 @@ def test_forward_selection_finds_the_whole_set(diagnosed, case: str):
     for step, name in zip(d.steps, want, strict=False):
         assert step.accepted == name
         assert step.ranking[0].inclusion >= 0.8
+    if len(want) == 2:
+        # the masking check's two reduced models were fitted on the way (the second effect's
+        # in the first step, the first effect's as the second step's baseline): taken from
+        # there, they cost no replay (docs/diagnosis.md)
+        assert d.replays["masking"] == 0
 
 
 @pytest.mark.slow
