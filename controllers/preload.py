@@ -138,6 +138,7 @@ class PreloadTcu(LaunchTcu):
         self._t_balance = math.inf
         self._p_lp = math.nan
         self._slip_lp = math.nan
+        self._slip_at_cmd = math.nan
         self._t_cmd = math.nan
         self._gap_kmh = 0.0
 
@@ -145,25 +146,26 @@ class PreloadTcu(LaunchTcu):
         super()._observe_load(obs)
         # the HSU pressure low-passed like the load observer's torque (the pre-shift pressure
         # rings with the driveline: one period's sample may be off by half)
-        p = self._p_lp
-        self._p_lp = obs.p_hsu_pa if math.isnan(p) else p + self._alpha * (obs.p_hsu_pa - p)
+        self._p_lp = self._low_pass(self._p_lp, obs.p_hsu_pa)
         # the HSU's volumetric slip in stroke: the measured stroke less the one the measured
         # motor speed corresponds to on an ideal unit (C_L·ΔP/(D_p·ω_p) plus the compliance's
         # flow), low-passed the same way
         w_in = max(obs.w_in_rad_s, 1.0)
-        slip = obs.istroke - obs.w_motor_rad_s * self._motor_per_stroke / w_in
-        q = self._slip_lp
-        self._slip_lp = slip if math.isnan(q) else q + self._alpha * (slip - q)
+        self._slip_lp = self._low_pass(
+            self._slip_lp, obs.istroke - obs.w_motor_rad_s * self._motor_per_stroke / w_in)
 
     def _shift_due(self, k: int, v_dec: float, v_target: float, w_in: float
                    ) -> tuple[bool, bool]:
         if self._arrive_kmh is None:
             return super()._shift_due(k, v_dec, v_target, w_in)
         # the driver's target beyond the shift point by the margin, the reference there
-        up = (k < self.max_range and v_target >= self.sync_speed_kmh(k, w_in) + self.margin
-              and v_dec >= self.sync_speed_kmh(k, w_in))
-        down = (k > 1 and v_target < self.sync_speed_kmh(k - 1, w_in) - self.margin
-                and v_dec <= self.sync_speed_kmh(k - 1, w_in))
+        up = down = False
+        if k < self.max_range:
+            v_up = self.sync_speed_kmh(k, w_in)
+            up = v_target >= v_up + self.margin and v_dec >= v_up
+        if k > 1:
+            v_down = self.sync_speed_kmh(k - 1, w_in)
+            down = v_target < v_down - self.margin and v_dec <= v_down
         return up, down
 
     def _reference_goal(self, k: int, v_target: float, w_in: float) -> float:

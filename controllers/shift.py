@@ -391,8 +391,11 @@ class LaunchTcu:
         else:
             acc = (obs.w_out_rad_s - self._w_prev) / self.period_s
         self._w_prev = obs.w_out_rad_s
-        load = obs.tq_out_nm - self._j_veh * acc
-        self._tq = load if math.isnan(self._tq) else self._tq + self._alpha * (load - self._tq)
+        self._tq = self._low_pass(self._tq, obs.tq_out_nm - self._j_veh * acc)
+
+    def _low_pass(self, prev: float, x: float) -> float:
+        """One period of the load observer's first-order filter (``load_filter_s``)."""
+        return x if math.isnan(prev) else prev + self._alpha * (x - prev)
 
     def step(self, t_s: float, obs: Observation) -> Command:
         """One TCU period."""

@@ -192,15 +192,20 @@ def get_target(name: str, origin: str = "sweep") -> Target:
                      f"{', '.join(TARGETS)}, {', '.join(SCENARIOS)}")
 
 
+def _positive(where: str, value: Any, unit: str, what: str) -> float:
+    """A finite number > 0 (a load, a time), or an InputError naming ``where``."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"{where}: expected a number ({unit}), got {value!r}")
+    if not (math.isfinite(value) and value > 0):
+        raise InputError(f"{where}: must be a finite {what} > 0 {unit}, got {value!r}")
+    return float(value)
+
+
 def _check_scenario_arg(origin: str, key: str, arg: str, value: Any) -> Any:
     """Check a ``scenario.ARG`` value of the subshift or launch target (normalised)."""
     where = f"{origin}: {key}"
     if arg == "load_nm":
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(f"{where}: expected a number (N·m), got {value!r}")
-        if not (math.isfinite(value) and value > 0):
-            raise InputError(f"{where}: must be a finite load > 0 N·m, got {value!r}")
-        return float(value)
+        return _positive(where, value, "N·m", "load")
     if arg == "delay":
         if isinstance(value, str):
             if value not in ("balance", "none"):
@@ -221,11 +226,7 @@ def _check_scenario_arg(origin: str, key: str, arg: str, value: Any) -> Any:
                              f"{value!r}")
         return value
     if arg == "duration_s":
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(f"{where}: expected a number (s), got {value!r}")
-        if not (math.isfinite(value) and value > 0):
-            raise InputError(f"{where}: must be a finite time > 0 s, got {value!r}")
-        return float(value)
+        return _positive(where, value, "s", "time")
     raise AssertionError(arg)  # pragma: no cover
 
 

@@ -200,14 +200,31 @@ def _best(a: Analysis, groups: Mapping[tuple[Any, ...], Sequence[Mapping[str, An
     return definition, ranked
 
 
-def _plot_share(a: Analysis, groups: Mapping[tuple[Any, ...], Sequence[Mapping[str, Any]]],
-                rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
-    """Plot a share: the empirical CDF of the metric in each group, the threshold, the shares."""
-    import matplotlib  # heavy: only when plotting
+def _pyplot() -> Any:
+    """matplotlib.pyplot on the headless Agg backend (imported only when a plot is made)."""
+    import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _save(fig: Any, ax: Any, path: Path) -> Path:
+    """Grid, legend, layout; write ``path`` (its folder made) and close the figure."""
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    _pyplot().close(fig)
+    return path
+
+
+def _plot_share(a: Analysis, groups: Mapping[tuple[Any, ...], Sequence[Mapping[str, Any]]],
+                rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
+    """Plot a share: the empirical CDF of the metric in each group, the threshold, the shares."""
+    plt = _pyplot()
     op = "<" if a.sense == "below" else ">"
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for (key, grp), row in zip(groups.items(), rows, strict=True):
@@ -222,22 +239,12 @@ def _plot_share(a: Analysis, groups: Mapping[tuple[Any, ...], Sequence[Mapping[s
     ax.set_xlabel(a.metric)
     ax.set_ylabel("share of runs ≤ x")
     ax.set_title(a.name)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, ax, path)
 
 
 def _plot_search(a: Analysis, rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """Plot a threshold search: found (markers) and compare (line) against the first ``by``."""
-    import matplotlib  # heavy: only when plotting
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     x = [r[a.by[0]] for r in rows] if a.by else list(range(len(rows)))
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     ax.plot(x, [r["found"] for r in rows], "o", label=f"simulated: smallest {a.search} with "
@@ -251,10 +258,4 @@ def _plot_search(a: Analysis, rows: Sequence[Mapping[str, Any]], path: Path) -> 
     ax.set_xlabel(a.by[0] if a.by else "group")
     ax.set_ylabel(a.search or "")
     ax.set_title(a.name)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, ax, path)
