@@ -35,7 +35,8 @@ def bench(paths: list[str], workers: int) -> bool:
     print(f"diagnosing {', '.join(r.name for r in runs)} against {len(names())} effects; "
           f"{workers} workers, {os.cpu_count()} CPUs")
     t0 = time.perf_counter()
-    d = diagnose(runs, workers=workers, progress=lambda s: print("  " + s))
+    d = diagnose(runs, workers=workers,
+                 progress=lambda s: print(f"  {time.perf_counter() - t0:6.1f} s  {s}"))
     wall = time.perf_counter() - t0
     for c in d.ranking:
         sc = c.screen

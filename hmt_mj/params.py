@@ -126,6 +126,12 @@ class SimParams(ParamsBase):
         5, "measured: without the noslip pass a locked clutch creeps at (1-dmax)·A·T·dt, "
         "1.9e-4 rad/s at 150 N·m and dt 2e-4; with 5 iterations it creeps < 1e-6 rad/s "
         "(tests/model/test_constraints.py)", "1", lo=0, hi=1000, integer=True)
+    replay_noslip_iterations: int = sourced(
+        0, "measured (benchmarks/bench_period.py, docs/timestep.md): the noslip pass of bench "
+        "replays; without it every channel's replay residual RMS on the ../shared/bench and "
+        "bench-cases/none sub-shift runs moves by at most 0.03 % (the locked-clutch creep it "
+        "removes, ~1e-4 rad/s, is a thousandth of the 1 r/min speed sensor's noise) and a "
+        "replay is about 12 % faster", "1", lo=0, hi=1000, integer=True)
     plant_dt_s: float = sourced(
         1.0e-3, "chosen: update period of the Python-side plant (clutch hydraulics, swash-plate "
         "servo), a whole multiple of dt_s; PHYSICS.md §3.3 proposes 1 ms for the plant", "s",

@@ -364,10 +364,18 @@ class Objective:
                           enable=self.enable)
 
     def simulate(self, x: Sequence[float]) -> list[RunResult]:
-        """The replays of every run at ``x``."""
+        """The replays of every run at ``x`` (inside :meth:`parallel`, the runs in the pool)."""
         key = tuple(float(v) for v in x)
         if key not in self._results:
-            self._simulate(key)
+            if self._pool is not None and len(self.runs) > 1:
+                t0 = time.perf_counter()
+                results = list(self._pool.map(_replay_result,
+                                              [(key, j) for j in range(len(self.runs))]))
+                self.sim_wall_s += time.perf_counter() - t0
+                self.n_sims += len(self.runs)
+                self._store(key, self._raw_of(results), results)
+            else:
+                self._simulate(key)
         return self._results[key]
 
     def raw_residual(self, x: Sequence[float]) -> np.ndarray:
@@ -557,6 +565,14 @@ def _replay_part(task: tuple[tuple[float, ...], int]) -> np.ndarray | None:
     except SimulationError:
         return None
     return obj._raw_of_run(j, res)
+
+
+def _replay_result(task: tuple[tuple[float, ...], int]) -> RunResult:
+    """Worker: the replay of run ``j`` at point ``x`` (a failed replay raises)."""
+    obj = _POOL_OBJ
+    assert obj is not None, "a pool worker without its objective"
+    x, j = task
+    return replay(obj.runs[j], obj.params_at(x))
 
 
 # --------------------------------------------------------------------------------------------
@@ -879,7 +895,8 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
               search_evals: int = 24, search_step: float = 0.02,
               search_keys: Sequence[str] | None = None,
               objective: Objective | None = None, workers: int = 1,
-              callback: Callable[[str], None] | None = None) -> CalibrationResult:
+              callback: Callable[[str], None] | None = None,
+              jac0: np.ndarray | None = None) -> CalibrationResult:
     """Fit free parameters to measured runs by bounded least squares on replays.
 
     Parameters
@@ -921,6 +938,10 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
         Processes for the finite-difference Jacobian's replays (:class:`Objective`).
     callback : callable, optional
         Called with a progress line after the fit.
+    jac0 : ndarray, optional
+        The weighted residual's Jacobian by the normalised coordinates at the start point,
+        already known (a fit of the same objective that ended there): the solver's first
+        Jacobian, not replayed again. Only with ``search_evals`` 0.
 
     Returns
     -------
@@ -943,7 +964,7 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
     parallel = getattr(obj, "parallel", None)
     with parallel() if parallel is not None else contextlib.nullcontext():
         out = _calibrate(obj, search_evals, search_step, search_keys, diff_step, ftol, max_nfev,
-                         t_wall)
+                         t_wall, jac0 if search_evals <= 0 else None)
     if callback is not None:
         callback(f"calibrate: cost {out.cost0:.4g} -> {out.cost:.4g} in {obj.n_sims} replays")
     return out
@@ -951,7 +972,8 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
 
 def _calibrate(obj: Objective, search_evals: int, search_step: float,
                search_keys: Sequence[str] | None, diff_step: float, ftol: float,
-               max_nfev: int, t_wall: float) -> CalibrationResult:
+               max_nfev: int, t_wall: float,
+               jac0: np.ndarray | None = None) -> CalibrationResult:
     """The fit of :func:`calibrate` on its prepared objective."""
     fps = obj.free
     x0 = np.array([f.start for f in fps])
@@ -979,7 +1001,12 @@ def _calibrate(obj: Objective, search_evals: int, search_step: float,
         u_start, _ = pattern_search(obj.residual_u, u0, cost0, step=search_step,
                                     max_evals=search_evals, dims=dims, fun_many=many)
 
+    known = [jac0 if jac0 is not None and np.shape(jac0) == (r0.size, len(fps)) else None]
+
     def jac_fd(u: np.ndarray) -> np.ndarray:
+        j, known[0] = known[0], None  # the known Jacobian only for the solver's first call
+        if j is not None and np.allclose(u, u_start, rtol=0.0, atol=1e-12):
+            return np.array(j, dtype=float)
         return fd_jacobian(obj, u, diff_step)
 
     try:

@@ -93,6 +93,7 @@ __all__ = [
     "RULE",
     "SCREEN_MIN_GAIN",
     "SCREEN_TOP",
+    "SCREEN_DOMINANCE",
     "screen_min_gain",
     "Candidate",
     "Diagnosis",
@@ -142,6 +143,15 @@ SCREEN_TOP = 4
 """At most this many candidates of a step are fitted in full: those whose screens gained the
 most (two rounds of the 2-worker pool). The tests check on every synthetic and bench case that
 the true effect was among them (it is then ranked and accepted)."""
+
+SCREEN_DOMINANCE = 0.25
+"""A candidate is fitted in full only if its screen's gain reaches this share of the step's best
+screen gain. The full fit of a candidate gained at most about twice its screen's in-sample gain
+as held-out gain on the bench cases (open-clutch drag 15.4 % -> 18.2 %, driveline compliance
+8.1 % -> 16.1 %, sensor lag 10.3 % -> 15.4 %, against line sag's 71.8 % -> 73.5 % on
+``bench-cases/line_sag+clutch_drag``), so one at a quarter of the leader's cannot outrank it;
+the stability check's rivals are the candidates that could. The tests check on every synthetic
+and bench case that the true effect was fitted."""
 
 SCREEN_MIN_GAIN = 0.025
 """In-sample gain over the baseline's cost a candidate's screen must predict (or its checked
@@ -289,12 +299,14 @@ def _model(effects: Sequence[str]) -> tuple[Params, list[FreeParameter]]:
 
 
 def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
-               effects: Sequence[str] | None = None) -> dict[str, Any]:
+               effects: Sequence[str] | None = None,
+               jac0: np.ndarray | None = None) -> dict[str, Any]:
     """Fit one model (``None``: the baseline) and cross-validate it; plain-data result.
 
     ``x_screen``: the screen's step for candidate ``name`` (key -> value), a third start.
     ``effects``: the baseline's effects (default: the ones accepted so far); the masking check
-    refits the final set without one of them.
+    refits the final set without one of them. ``jac0``: the Jacobian at the start, known from
+    the fit that ended there (the refit of an accepted candidate; no compass search).
     """
     ctx = _CTX
     t0 = time.perf_counter()
@@ -315,22 +327,25 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
     try:
         obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
                         enable=enable, workers=ctx["workers"])
-        if name is not None:
+        if name is not None or x_screen is not None:
             # the declared parameters start where the baseline ended, unless their nominal
             # values fit better with the effect in: the baseline's optimum may have moved a
             # declared parameter far to mimic the effect (a fill time stretched to the late
             # kiss a sagging line makes), from where the joint fit does not come back
-            # (and the screen's linearised step, where it did better than both)
-            x_nom = {f.key: f.start for f in ctx["declared"]}
-            starts = [np.array([f.start for f in free]),
-                      np.array([x_nom.get(f.key, f.start) for f in free])]
+            # (and the screen's linearised step, where it did better than both; a masking
+            # refit has only that one: the screen of its set in an earlier step)
+            starts = [np.array([f.start for f in free])]
+            if name is not None:
+                x_nom = {f.key: f.start for f in ctx["declared"]}
+                starts.append(np.array([x_nom.get(f.key, f.start) for f in free]))
             if x_screen is not None:
                 starts.append(np.array([x_screen.get(f.key, f.start) for f in free]))
             with obj.parallel():
                 costs = [float(r @ r) if r is not None else math.inf
                          for r in obj.residuals(starts)]
             if not math.isfinite(costs[0]):
-                raise SimulationError(f"the start of {name} failed to replay")
+                raise SimulationError(f"the start of {name or _label(effects or ())} failed "
+                                      "to replay")
             best = int(np.argmin(costs))
             if best:
                 free = [dataclasses.replace(f, start=float(v))
@@ -345,9 +360,10 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
         with obj.parallel():  # in the main process: the replays in a pool (Objective.workers)
             cal = calibrate(ctx["runs"], free, base, objective=obj, max_nfev=ctx["max_nfev"],
                             diff_step=ctx["diff_step"], search_evals=ctx["search_evals"],
-                            search_keys=keys)
+                            search_keys=keys, jac0=jac0)
             folds = _folds(obj, ctx["block_s"])
             held, h_el = _heldout(obj, cal, folds)
+            results = obj.simulate(cal.x)  # the fitted model's signals, for its error table
         if name is None:  # the screen linearises around the baseline optimum
             ctx["base_jac_u"] = cal.jac_u()
             ctx["base_cost"] = cal.cost
@@ -357,7 +373,6 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
                                  minlength=nb * nch).reshape(nb, nch)
         block_run = np.zeros(nb, dtype=int)
         block_run[blk] = obj.layout.run  # a block lies within one run
-        results = obj.simulate(cal.x)
         errors = [[e.to_dict() for e in compare(r, res)]
                   for r, res in zip(obj.runs, results, strict=True)]
         out.update(ok=True, keys=list(cal.names), x=cal.x.tolist(), x0=cal.x0.tolist(),
@@ -369,7 +384,7 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
                    cond=condition_number(cal.jac_u()),
                    held_blocks=np.bincount(blk, weights=h_el, minlength=nb),
                    fit_blocks=fit_blocks, block_run=block_run,
-                   block_channels=list(obj.layout.channel),
+                   block_channels=list(obj.layout.channel), jac_u=cal.jac_u(),
                    effects=list(effects) if effects is not None else list(ctx["effects"]))
     except (SimulationError, InputError, ValueError, np.linalg.LinAlgError) as exc:
         out["message"] = f"{type(exc).__name__}: {exc}"
@@ -632,6 +647,11 @@ class Diagnosis:
     ``masking``, ``final``; summed over the steps."""
     steps: tuple[Step, ...] = ()
     masked: tuple[dict[str, Any], ...] = ()
+    masking: tuple[dict[str, Any], ...] = ()
+    """Every check of the masking check, round by round: ``name``, ``without`` (the reduced
+    set), ``reasons`` (the rule it fails against it; empty: it stays), ``gain_cv``,
+    ``delta_bic``, ``output_gain``, ``n_sims`` (the reduced model's replays) and ``reused``
+    (the reduced model was fitted on the way and taken from there)."""
     lines: tuple[dict[str, Any], ...] = ()
     """Spectral lines left in the final residual (:func:`residual_lines`): what the library
     does not hold, named by shaft and order."""
@@ -669,6 +689,7 @@ class Diagnosis:
                 "runs": list(self.runs), "findings": list(self.findings),
                 "steps": [st.to_dict(self.runs) for st in self.steps],
                 "masked": [dict(m) for m in self.masked],
+                "masking": [dict(m) for m in self.masking],
                 "lines": [dict(x) for x in self.lines],
                 "rule": dict(RULE),
                 "baseline": self.baseline.to_dict(),
@@ -927,6 +948,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     # candidates are not credited with the baseline's unfinished convergence)
     _CTX.update(max_nfev=3 * max_nfev, search_evals=3 * search_evals)
     base_d = _fit_model(None)
+    base_d.pop("jac_u", None)  # kept in _CTX["base_jac_u"]
     _CTX.update(max_nfev=max_nfev, search_evals=search_evals)
     if not base_d.get("ok"):
         raise InputError(f"diagnose: the declared-parameter calibration failed: "
@@ -950,6 +972,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     # are among them whenever a step fitted that set (the last effect's is the baseline of
     # its step, whatever the number of effects)
     fits_by_set: dict[frozenset[str], dict[str, Any]] = {frozenset(): base_d}
+    screens_by_set: dict[frozenset[str], dict[str, float]] = {}
     while True:
         k = len(steps)
         ranked, raw, screens = _select(remaining, step_d, m_eff, outs_of, k, say)
@@ -958,6 +981,9 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
         for c, d in raw.items():
             if d.get("ok"):
                 fits_by_set[frozenset((*accepted, c))] = d
+        for sc in screens:
+            if sc.get("x") is not None:
+                screens_by_set[frozenset((*accepted, sc["name"]))] = sc["x"]
         best = ranked[0] if ranked and ranked[0].accepted else None
         steps.append(Step(index=k, effects=tuple(accepted),
                           baseline=_candidate(step_d, _label(accepted), None, m_eff, ()),
@@ -968,16 +994,38 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
         remaining.remove(best.name)
         say(f"step {k + 1}: accepted {best.name} (gain_cv {100 * best.gain_cv:.1f} %, "
             f"selected in {100 * best.inclusion:.0f} % of the resamples)")
-        _CTX["values"].update(_values(raw[best.name]))
-        # the new baseline: the accepted fit, polished once more with its Jacobian and
-        # cross-validated as a baseline (no compass search: it starts at the optimum)
+        best_d = raw[best.name]
+        jac = best_d.pop("jac_u", None)
+        for d in raw.values():  # the Jacobians are large; only the new baseline's is kept
+            d.pop("jac_u", None)
+        _CTX["values"].update(_values(best_d))
         _set_model(tuple(accepted))
-        with _no_search():
-            step_d = _fit_model(None)
-        replays["refit"] += int(step_d.get("n_sims", 0))
-        if not step_d.get("ok"):
-            raise SimulationError(f"diagnose: the refit with {_label(accepted)} failed: "
-                                  f"{step_d.get('message')}")
+        if (best_d.get("status") == "converged" and jac is not None
+                and list(best_d["keys"]) == [f.key for f in _CTX["declared"]]):
+            # the new baseline is the accepted fit itself: the same model with the same free
+            # parameters (the declared ones and the effect's, fitted together), converged and
+            # cross-validated; its Jacobian linearises the next step's screens
+            step_d = {**best_d, "name": None, "effects": list(accepted), "n_sims": 0,
+                      "reused": True}
+            _CTX["base_jac_u"] = jac
+            _CTX["base_cost"] = best_d["cost"]
+            say(f"step {k + 1}: the baseline of the next step is the converged fit of "
+                f"{_label(accepted)} (no refit)")
+        else:
+            # a fit that stopped at its evaluation budget is polished once more with its
+            # Jacobian and cross-validated as a baseline (no compass search: it starts at the
+            # optimum)
+            same = jac is not None and list(best_d["keys"]) == [f.key for f in _CTX["declared"]]
+            with _no_search():
+                step_d = _fit_model(None, jac0=jac if same else None)
+            step_d.pop("jac_u", None)
+            replays["refit"] += int(step_d.get("n_sims", 0))
+            if not step_d.get("ok"):
+                raise SimulationError(f"diagnose: the refit with {_label(accepted)} failed: "
+                                      f"{step_d.get('message')}")
+            say(f"step {k + 1}: refit {_label(accepted)} ({best_d.get('status')} before): "
+                f"cost {step_d['cost0']:.4g} -> {step_d['cost']:.4g} ({step_d['n_sims']} "
+                f"replays, {step_d['wall_s']:.1f} s)")
         _CTX["values"].update(_values(step_d))
         fits_by_set[frozenset(accepted)] = step_d
         if len(accepted) >= MAX_EFFECTS or not remaining:
@@ -987,10 +1035,13 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
             break
     # masking: with two or more accepted, each must still pass the rule against the others
     masked: list[dict[str, Any]] = []
+    checks: list[dict[str, Any]] = []
     while len(accepted) >= 2:
         with _no_search():  # the reduced models start at the final values
-            drops = _masking(accepted, step_d, m_eff, outs_of, workers, fits_by_set)
+            drops = _masking(accepted, step_d, m_eff, outs_of, workers, fits_by_set,
+                             screens_by_set)
         replays["masking"] += int(sum(m["n_sims"] for m in drops))
+        checks += [{k_: v for k_, v in m.items() if k_ != "fit"} for m in drops]
         failing = [m for m in drops if m["reasons"]]
         if not failing:
             break
@@ -1014,6 +1065,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     _CTX.clear()
     return Diagnosis(runs=tuple(r.name for r in runs_l), accepted=tuple(accepted),
                      findings=base_findings, steps=tuple(steps), masked=tuple(masked),
+                     masking=tuple(checks),
                      ranking=ranking0, baseline=steps[0].baseline, params_after=p_after,
                      before=before, after=after, residual_before=resid_before,
                      residual_after=resid_after, results_before=before_res,
@@ -1097,7 +1149,11 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
         if pool is None:
             screens = [_screen(c) for c in cands]
         else:
-            screens = list(pool.map(_screen, cands))
+            # the dearest screens first (2 + k replays of each run): the pool's last task is
+            # then a short one
+            by_cost = sorted(cands, key=lambda c: -len(candidate_parameters(c, _CTX["base"])))
+            done = dict(zip(by_cost, pool.map(_screen, by_cost), strict=True))
+            screens = [done[c] for c in cands]
         for sc in screens:
             sc["min_gain"] = screen_min_gain(int(sc.get("k", 0)), m_eff)
             sc["passed"] = bool(sc["ok"] and sc["gain"] >= sc["min_gain"])
@@ -1111,6 +1167,12 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
         for sc in ranked_sc[SCREEN_TOP:]:
             sc["passed"] = False
             sc["below_top"] = True
+        # and only those that could outrank the leader (SCREEN_DOMINANCE)
+        lead = ranked_sc[0]["gain"] if ranked_sc else math.inf
+        for sc in ranked_sc[1:SCREEN_TOP]:
+            if sc["gain"] < SCREEN_DOMINANCE * lead:
+                sc["passed"] = False
+                sc["dominated"] = lead
         to_fit = [sc["name"] for sc in screens if sc["passed"]]
         x_scr = [sc.get("x") for sc in screens if sc["passed"]]
         if pool is not None and len(to_fit) > 1:
@@ -1130,6 +1192,9 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
             why = (sc.get("message") or "screen failed") if not sc["ok"] else (
                 f"screened out: its screen's gain ({100 * sc['gain']:.1f} %) is not among the "
                 f"{SCREEN_TOP} best of the step" if sc.get("below_top") else
+                f"screened out: its screen's gain ({100 * sc['gain']:.1f} %) is below "
+                f"{100 * SCREEN_DOMINANCE:.0f} % of the step's best ({100 * sc['dominated']:.1f} "
+                "%): it cannot outrank it" if sc.get("dominated") else
                 f"screened out: the linearised fit predicts an in-sample gain of "
                 f"{100 * sc['predicted']:.1f} % and its step reaches {100 * sc['checked']:.1f} "
                 f"% < {100 * sc['min_gain']:.1f} % (half the gains the rule asks)")
@@ -1163,7 +1228,8 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
 
 def _masking(accepted: Sequence[str], full_d: Mapping[str, Any], m_eff: float,
              outs_of: Mapping[str, tuple[str, ...]], workers: int,
-             fitted: Mapping[frozenset[str], Mapping[str, Any]] | None = None
+             fitted: Mapping[frozenset[str], Mapping[str, Any]] | None = None,
+             screened: Mapping[frozenset[str], Mapping[str, float]] | None = None
              ) -> list[dict[str, Any]]:
     """Refit the final set without each accepted effect; score the effect against the rest.
 
@@ -1171,7 +1237,8 @@ def _masking(accepted: Sequence[str], full_d: Mapping[str, Any], m_eff: float,
     effects; the same parameters on the same data) is taken from there, not fitted again
     (``n_sims`` 0, ``reused`` True): the last effect's reduced model is the baseline of the
     step that accepted it, and with two effects the first one's is the other's fit in the
-    first step.
+    first step. A reduced model that was only screened (``screened``: the screens' steps by
+    their set of effects) also starts from the screen's step if that fits better.
 
     Returns one entry per effect: ``name``, the rule's ``reasons`` it fails against the
     others (empty: it stays), ``gain_cv``, ``delta_bic``, ``output_gain``, ``n_sims`` and the
@@ -1185,15 +1252,18 @@ def _masking(accepted: Sequence[str], full_d: Mapping[str, Any], m_eff: float,
         fits.append(None if d is None or not d.get("ok") else
                     {**d, "name": None, "effects": list(r), "n_sims": 0, "reused": True})
     todo = [r for r, d in zip(rests, fits, strict=True) if d is None]
+    x_scr = [(screened or {}).get(frozenset(r)) for r in todo]
     pool = _pool(min(workers, len(todo))) if todo else None
     try:
         if pool is None:
-            new = [_fit_model(None, None, r) for r in todo]
+            new = [_fit_model(None, x, r) for r, x in zip(todo, x_scr, strict=True)]
         else:
-            new = list(pool.map(_fit_model, [None] * len(todo), [None] * len(todo), todo))
+            new = list(pool.map(_fit_model, [None] * len(todo), x_scr, todo))
     finally:
         if pool is not None:
             pool.shutdown()
+    for d in new:
+        d.pop("jac_u", None)
     it = iter(new)
     fits = [d if d is not None else next(it) for d in fits]
     out = []

@@ -256,7 +256,7 @@ A shorter run would drive the model's speed loop with raw sensor noise (0.5 r/mi
 
 
 def replay_params(params: Params) -> Params:
-    """``params`` stepped at the replay timestep: ``sim.dt_s`` set to ``sim.replay_dt_s``.
+    """``params`` as a replay steps them: ``sim.replay_dt_s``, ``replay_noslip_iterations``.
 
     A replay is judged by its residual against a bench, whose noise and model error are far
     above the discretisation error of the replay step (docs/timestep.md); the closed-loop runs
@@ -268,14 +268,16 @@ def replay_params(params: Params) -> Params:
         If ``sim.replay_dt_s`` does not divide the plant period ``sim.plant_dt_s``.
     """
     s = params.sim
-    if s.replay_dt_s == s.dt_s:
+    if s.replay_dt_s == s.dt_s and s.replay_noslip_iterations == s.noslip_iterations:
         return params
     n = s.plant_dt_s / s.replay_dt_s
     if abs(n - round(n)) > 1e-9 * n:
         raise InputError(f"sim.replay_dt_s: {s.replay_dt_s} s does not divide the plant period "
                          f"sim.plant_dt_s = {s.plant_dt_s} s (a replay steps MuJoCo a whole "
                          "number of times per plant period)")
-    return params.replace({"sim": {"dt_s": s.replay_dt_s}}, origin="sim.replay_dt_s")
+    return params.replace({"sim": {"dt_s": s.replay_dt_s,
+                                   "noslip_iterations": s.replay_noslip_iterations}},
+                          origin="sim.replay_dt_s")
 
 
 def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,

@@ -196,7 +196,12 @@ def write_report(d: Diagnosis, out_dir: str | os.PathLike[str], *,
                                 "delta_bic": m["delta_bic"], "why dropped": "; ".join(
                                     m["reasons"])} for m in d.masked])
            if d.masked else "Every accepted effect still passes the rule against the "
-           "others.\n"),
+           "others:\n\n" + _md_table([
+               {"effect": m["name"], "without it": ", ".join(m.get("without", ()))
+                or "(declared only)", "gain_cv_%": 100 * m["gain_cv"],
+                "delta_bic": m["delta_bic"], "own_channels_%": 100 * m["output_gain"],
+                "reduced model": "fitted on the way" if m.get("reused")
+                else f"refitted ({m['n_sims']} replays)"} for m in d.masking])),
           "\n## Error of every channel, before (nominal) and after\n",
           "NRMS = RMS / span (0.5–99.5 % range of the measured channel, floored); "
           "NCCP is 1 for a perfect match.\n",

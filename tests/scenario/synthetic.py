@@ -41,7 +41,8 @@ OUTPUTS = ("istroke", "p_cl1_pa", "p_cl2_pa", "p_cl3_pa", "p_cl4_pa", "p_for_pa"
 
 
 def at_replay_step(p: Params) -> Params:
-    """``p`` simulated at the replay timestep ``sim.replay_dt_s``.
+    """``p`` simulated at the replay timestep ``sim.replay_dt_s`` (and the replay's noslip
+    setting).
 
     A "measured" rig steps MuJoCo as finely as the replays that are compared with it, so that
     the only difference between the rig and the model is the one a test puts there (an effect,
@@ -50,7 +51,8 @@ def at_replay_step(p: Params) -> Params:
     the 0.5 N·m noise); what the replay step costs against a real plant is measured on the
     independent bench (docs/timestep.md).
     """
-    return p.replace({"sim": {"dt_s": p.sim.replay_dt_s}})
+    return p.replace({"sim": {"dt_s": p.sim.replay_dt_s,
+                              "noslip_iterations": p.sim.replay_noslip_iterations}})
 
 
 def deviated(p: Params, factors: Mapping[str, Mapping[str, float]] = DEVIATIONS) -> Params:

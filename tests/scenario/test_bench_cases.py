@@ -115,10 +115,15 @@ def test_forward_selection_finds_the_whole_set(diagnosed, case: str):
         assert step.accepted == name
         assert step.ranking[0].inclusion >= 0.8
     if len(want) == 2:
-        # the masking check's two reduced models were fitted on the way (the second effect's
-        # in the first step, the first effect's as the second step's baseline): taken from
-        # there, they cost no replay (docs/diagnosis.md)
-        assert d.replays["masking"] == 0
+        # the masking check: the reduced model without the second effect is the second step's
+        # baseline, taken from there (no replay); the one without the first effect was only
+        # screened in the first step (its screen below a quarter of the first effect's,
+        # SCREEN_DOMINANCE), so it is refitted, from its screen's step (docs/diagnosis.md)
+        reused = {m["name"]: m["reused"] for m in d.masking}
+        assert reused == {want[0]: False, want[1]: True}
+        assert all(not m["reasons"] for m in d.masking)
+        assert d.replays["masking"] == next(m["n_sims"] for m in d.masking
+                                            if m["name"] == want[0])
 
 
 @pytest.mark.slow

@@ -126,5 +126,5 @@ def test_compound_reports_every_step():
         list(d.accepted[:k]) for k in range(len(d.accepted) + 1)]
     for s in obj["steps"]:
         assert {r["channel"] for r in s["channels"]} >= set(d.channels)
-    if len(d.accepted) >= 2:
-        assert d.replays["masking"] > 0
+    if len(d.accepted) >= 2:  # one check per accepted effect (in the JSON as well)
+        assert sorted(m["name"] for m in obj["masking"]) == sorted(d.accepted)
