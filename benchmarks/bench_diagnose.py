@@ -6,7 +6,9 @@ machine (issue 12 point 5; 2 CPUs, 2 workers). Run on demand::
     python benchmarks/bench_diagnose.py [RUN.json ...] [--workers N]
 
 Default: ``shared/bench/subshift-12-100nm`` alone, then the three sub-shift runs of
-``shared/bench-cases/none`` together. Prints the wall time, the replays each stage cost
+``shared/bench-cases/none`` together (nothing to accept: one step), then those of
+``shared/bench-cases/line_sag+clutch_drag`` (two effects: three steps and the masking check).
+Prints the wall time, the replays each stage cost
 (nominal, baseline, screen, full fits, final), every candidate's screen and fit, and whether
 the target holds (exit status 1 if not).
 """
@@ -62,9 +64,10 @@ def main() -> int:
     if args.runs:
         sets = [args.runs]
     else:
-        none = shared / "bench-cases" / "none"
-        sets = [[str(shared / "bench" / "subshift-12-100nm.json")],
-                [str(none / f"subshift-12-{n}.json") for n in ("nodelay", "100nm", "300nm")]]
+        cases = shared / "bench-cases"
+        sets = [[str(shared / "bench" / "subshift-12-100nm.json")]] + [
+            [str(cases / case / f"subshift-12-{n}.json") for n in ("nodelay", "100nm", "300nm")]
+            for case in ("none", "line_sag+clutch_drag")]
     ok = [bench(s, args.workers) for s in sets]
     return 0 if all(ok) else 1
 
