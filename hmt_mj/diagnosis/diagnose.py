@@ -8,16 +8,13 @@ Procedure (``docs/diagnosis.md`` explains the choices):
 2. **Baseline.** Calibrate the declared parameters (default :data:`DECLARED`) alone.
 3. **Screening.** Every candidate is first scored cheaply (:func:`_screen`): switched on at its
    default parameters with the declared ones at the baseline optimum, one replay of the runs and
-   one more per effect parameter (its finite-difference Jacobian, taken in its first screen and
-   kept for the later steps' screens) give, with the baseline's own Jacobian for the declared
-   parameters, a linearised bounded least-squares fit of all of them together; one replay at
-   that fit's step checks it. A candidate whose predicted and checked
+   one more per effect parameter (its finite-difference Jacobian) give, with the baseline's own
+   Jacobian for the declared parameters, a linearised bounded least-squares fit of all of them
+   together; one replay at that fit's step checks it. A candidate whose predicted and checked
    in-sample gains over the baseline's cost both stay below :func:`screen_min_gain` (half the
    held-out gain the rule asks, or half the in-sample gain its ΔBIC threshold needs with the
-   effect's parameters, whichever is larger) is not fitted in full, nor is one whose screen
-   gain is below :data:`SCREEN_DOMINANCE` of the step's best. The first screen costs
-   ``2 + k_effect`` replays of each run (a later one ``2``, plus its chord steps), a full fit
-   ``search + nfev·(k + 1)`` (k ≈ 10).
+   effect's parameters, whichever is larger) is not fitted in full. The screen costs
+   ``2 + k_effect`` replays of each run, a full fit ``search + nfev·(k + 1)`` (k ≈ 10).
 4. **Candidates.** Every candidate that passed the screen is switched on and its key
    parameters (:func:`candidate_parameters`) are fitted together with the declared ones,
    starting from the best of the baseline optimum, the nominal values and the screen's step.
@@ -400,10 +397,7 @@ def _screen(name: str) -> dict[str, Any]:
 
     The effect is switched on at its default parameters and the declared ones at the baseline's
     optimum (one replay of every run); the effect parameters' finite-difference Jacobian (one
-    replay each, in the candidate's first screen of the diagnosis; a later step's screen
-    reuses it, ``_CTX["own_jac"]``: the issue's "one Jacobian of each candidate at its default
-    parameters", the chord steps re-evaluating the residual) and the baseline's Jacobian of the
-    declared parameters give the linearised
+    replay each) and the baseline's Jacobian of the declared parameters give the linearised
     residual ``r0 + J·Δu``, minimised over the box by :func:`scipy.optimize.lsq_linear`; a
     replay at ``u0 + Δu`` checks it, and up to :data:`SCREEN_STEPS` chord steps (the same
     Jacobian, the residual re-evaluated) follow while they improve. ``predicted`` is the first
@@ -436,14 +430,8 @@ def _screen(name: str) -> dict[str, Any]:
             r_n = obj.residual_u(u_n)
             if float(r_n @ r_n) < float(r0 @ r0):
                 u0, r0 = u_n, r_n
-        # the effect's columns by forward differences at its default parameters, once per
-        # diagnosis (its first screen; a later step's screen linearises with the same ones:
-        # the chord steps below re-evaluate the residual); the declared ones from the baseline
-        j_own = ctx["own_jac"].get(name)
-        if j_own is None or j_own.shape != (r0.size, len(own)):
-            j_own = fd_jacobian(obj, u0, ctx["diff_step"],
-                                columns=range(len(declared), len(free)))
-            out["own_jac"] = j_own
+        # the effect's columns by forward differences; the declared ones from the baseline
+        j_own = fd_jacobian(obj, u0, ctx["diff_step"], columns=range(len(declared), len(free)))
         jac = np.hstack([ctx["base_jac_u"], j_own])
         s_base = float(ctx["base_cost"])
         # chord steps: the Jacobian is kept, the residual re-evaluated (one replay each)
@@ -954,7 +942,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     _CTX.clear()
     _CTX.update(runs=runs_l, p0=p0, declared0=declared_fp, channels=chans, sigma=sigma,
                 max_nfev=max_nfev, diff_step=diff_step, block_s=block_s, workers=workers,
-                values={f.key: f.start for f in declared_fp}, effects=(), own_jac={})
+                values={f.key: f.start for f in declared_fp}, effects=())
     _set_model(())
     # 2. baseline (cheap: only the declared parameters; given 3× the evaluations so that
     # candidates are not credited with the baseline's unfinished convergence)
@@ -1167,9 +1155,6 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
             done = dict(zip(by_cost, pool.map(_screen, by_cost), strict=True))
             screens = [done[c] for c in cands]
         for sc in screens:
-            j_own = sc.pop("own_jac", None)
-            if j_own is not None:
-                _CTX["own_jac"][sc["name"]] = j_own
             sc["min_gain"] = screen_min_gain(int(sc.get("k", 0)), m_eff)
             sc["passed"] = bool(sc["ok"] and sc["gain"] >= sc["min_gain"])
             say(f"step {step + 1}: screen {sc['name']}: start "
