@@ -299,12 +299,17 @@ class Objective:
         Processes for the independent replays of a finite-difference Jacobian
         (:meth:`residuals_u`; 1: in-process). Forked, so only where ``fork`` exists; never
         from inside a worker.
+    start_results : sequence of RunResult, optional
+        The replays of every run at the start values, already made (with exactly the
+        parameters :meth:`params_at` gives there): kept as that point's evaluation, not
+        replayed (nor counted) again.
     """
 
     def __init__(self, runs: Sequence[MeasuredRun], base: Params,
                  free: Sequence[FreeParameter], *, channels: Sequence[str] | None = None,
                  sigma: Mapping[tuple[int, str], float] | None = None,
-                 enable: Sequence[str] = (), workers: int = 1) -> None:
+                 enable: Sequence[str] = (), workers: int = 1,
+                 start_results: Sequence[RunResult] | None = None) -> None:
         if not runs:
             raise InputError("calibrate: runs: need at least one measured run")
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -338,8 +343,14 @@ class Objective:
                 ts.append(t)
         self.layout = Layout(run=np.concatenate(runs_idx), channel=tuple(names),
                              chan=np.concatenate(chan_idx), t_s=np.concatenate(ts))
+        x0 = np.array([f.start for f in self.free])
+        if start_results is not None:
+            if len(start_results) != len(self.runs):
+                raise InputError(f"calibrate: start_results: {len(start_results)} results for "
+                                 f"{len(self.runs)} runs")
+            results0 = list(start_results)
+            self._store(tuple(float(v) for v in x0), self._raw_of(results0), results0)
         if sigma is None:
-            x0 = np.array([f.start for f in self.free])
             raw = self.raw_residual(x0)
             sigma = {}
             for k, cs in enumerate(self.channels):

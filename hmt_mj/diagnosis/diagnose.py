@@ -935,7 +935,9 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
         raise InputError("diagnose: no output channel common to every run to fit")
     resid_before = [analyse(r, res, chans) for r, res in zip(runs_l, before_res, strict=True)]
     declared_fp = [free_parameter(p0, k) for k in declared]
-    probe = Objective(runs_l, p0, declared_fp, channels=chans)
+    # the weights from the nominal replays just made (the declared parameters at their
+    # nominal values are p0 itself)
+    probe = Objective(runs_l, p0, declared_fp, channels=chans, start_results=before_res)
     sigma = probe.sigma
     probe_sims = probe.n_sims
     say(f"nominal replay done ({len(runs_l)} run(s), channels {', '.join(chans)})")

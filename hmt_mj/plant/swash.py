@@ -8,6 +8,8 @@ exactly (zero-order hold) at the plant period. Plain floats: it runs once per pl
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from hmt_mj.params import SwashParams
@@ -19,6 +21,31 @@ def servo_discrete(sw: SwashParams, dt_s: float) -> tuple[
         tuple[float, float, float, float], tuple[float, float]]:
     """The plate's servo lag discretised at ``dt_s`` (see :func:`second_order_zoh`)."""
     return second_order_zoh(sw.servo_wn_rad_s, sw.servo_zeta, dt_s)
+
+
+_REST: dict[tuple[Any, ...], tuple[float, np.ndarray, float]] = {}
+"""The plate's rest states already found: (hysteresis weights, istroke0, u0) -> (command,
+play memory, output). Finding one costs a bisection over turning points (6 ms, as much as 3 %
+of a bench replay, which every calibration repeats with the same plate)."""
+
+
+def _rest_state(mpi: MPIModel, sw: SwashParams, istroke0: float,
+                u0: float | None) -> tuple[float, np.ndarray, float]:
+    key = (tuple(sw.mpi_r), tuple(sw.mpi_w_h), tuple(sw.mpi_d), tuple(sw.mpi_w_s),
+           float(istroke0), None if u0 is None else float(u0))
+    hit = _REST.get(key)
+    if hit is None:
+        if u0 is None:
+            u, z0 = mpi.rest_state(istroke0)
+        else:
+            u = min(max(float(u0), -1.0), 1.0)
+            z0 = mpi.state_at(istroke0, u)
+        y = float(mpi.apply(np.array([u]), z0)[-1])
+        if len(_REST) > 256:
+            _REST.clear()
+        hit = _REST[key] = (float(u), np.array(z0, dtype=float), y)
+    u, z0, y = hit
+    return u, z0.copy(), y
 
 
 class SwashPlate:
@@ -38,11 +65,12 @@ class SwashPlate:
         command), or ``None`` (:meth:`reset`).
     """
 
-    __slots__ = ("_mpi", "_stream", "_a", "_b", "x", "v", "y", "u", "_u_in")
+    __slots__ = ("_mpi", "_sw", "_stream", "_a", "_b", "x", "v", "y", "u", "_u_in")
 
     def __init__(self, sw: SwashParams, dt_s: float, istroke0: float = 0.0,
                  u0: float | None = None) -> None:
         self._mpi = mpi_from_params(sw)
+        self._sw = sw
         self._a, self._b = servo_discrete(sw, dt_s)
         self.reset(istroke0, u0)
 
@@ -53,14 +81,9 @@ class SwashPlate:
         ``u0``, the command known to hold it there (a measured run's first valve command): the
         memory in which ``u0`` gives ``istroke0`` (:meth:`MPIModel.state_at`).
         """
-        if u0 is None:
-            u0, z0 = self._mpi.rest_state(istroke0)
-        else:
-            u0 = min(max(float(u0), -1.0), 1.0)
-            z0 = self._mpi.state_at(istroke0, u0)
+        u0, z0, self.y = _rest_state(self._mpi, self._sw, istroke0, u0)
         self._stream = self._mpi.stream(z0)
         self.u = u0
-        self.y = float(self._mpi.apply(np.array([u0]), z0)[-1])
         self.x = self.y
         self.v = 0.0
         self._u_in = float("nan")  # the hysteresis' last input (none yet)
