@@ -13,7 +13,8 @@ Procedure (``docs/diagnosis.md`` explains the choices):
    together; one replay at that fit's step checks it. A candidate whose predicted and checked
    in-sample gains over the baseline's cost both stay below :func:`screen_min_gain` (half the
    held-out gain the rule asks, or half the in-sample gain its ΔBIC threshold needs with the
-   effect's parameters, whichever is larger) is not fitted in full. The screen costs
+   effect's parameters, whichever is larger) is not fitted in full, nor is one whose screen
+   gain is below :data:`SCREEN_DOMINANCE` of the step's best. The screen costs
    ``2 + k_effect`` replays of each run, a full fit ``search + nfev·(k + 1)`` (k ≈ 10).
 4. **Candidates.** Every candidate that passed the screen is switched on and its key
    parameters (:func:`candidate_parameters`) are fitted together with the declared ones,
