@@ -90,11 +90,12 @@ def test_no_ripple_no_line():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("shaft", "order"), [("input shaft", 1.0), ("output shaft", 0.5)])
+@pytest.mark.parametrize("order", [0.5, 1.0, 2.0, 3.0])
+@pytest.mark.parametrize("shaft", list(SHAFT))
 def test_ripple_outside_the_library_in_the_diagnosis(shaft: str, order: float):
-    """The whole diagnosis on the rippled run: nothing of the library accepted, the verdict
-    names the line (issue 12 point 3: "not in the library: a … Hz line in tq_…, order … of the
-    … shaft")."""
+    """The whole diagnosis on the rippled run, every order of both shafts: nothing of the
+    library accepted, the verdict names the line (issue 12 points 3 and 4: "not in the library:
+    a … Hz line in tq_…, order … of the … shaft", the order within ±0.05 in every case)."""
     _, run, channel = _rippled(shaft, order)
     d = diagnose(run, declared=("clutch.mu", "clutch.fill_time_s", "clutch.a_dis_s",
                                 "hsu.leakage_m3_s_pa"), max_nfev=4)
