@@ -30,12 +30,23 @@ TARGET_S = {1: 60.0, 3: 120.0}
 def bench(paths: list[str], workers: int) -> bool:
     """Diagnose ``paths`` together; print the costs; return whether the target holds."""
     from hmt_mj.diagnosis.diagnose import diagnose
+    from hmt_mj.diagnosis.replay import replay
     from hmt_mj.io.measurement import load_run
     from hmt_mj.plant.effects import names
 
     runs = [load_run(p) for p in paths]
+    # the machine's speed now: one replay of the first run, median of 3 (this machine drifts
+    # by ±20 % within an hour; the ratio below is what compares across runs)
+    replay(runs[0])
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        replay(runs[0])
+        times.append(time.perf_counter() - t0)
+    t_rep = sorted(times)[1]
     print(f"diagnosing {', '.join(r.name for r in runs)} against {len(names())} effects; "
-          f"{workers} workers, {os.cpu_count()} CPUs")
+          f"{workers} workers, {os.cpu_count()} CPUs; one replay of {runs[0].name} takes "
+          f"{1e3 * t_rep:.0f} ms here now")
     t0 = time.perf_counter()
     d = diagnose(runs, workers=workers,
                  progress=lambda s: print(f"  {time.perf_counter() - t0:6.1f} s  {s}"))
@@ -50,7 +61,8 @@ def bench(paths: list[str], workers: int) -> bool:
     print(f"accepted, in order: {', '.join(d.accepted) or 'none'}; replays {d.replays}")
     target = TARGET_S.get(len(runs), 40.0 * len(runs))
     ok = wall <= target
-    print(f"wall time {wall:.1f} s (target {target:.0f} s): {'OK' if ok else 'MISSED'}")
+    print(f"wall time {wall:.1f} s (target {target:.0f} s): {'OK' if ok else 'MISSED'}; "
+          f"{wall / t_rep:.0f} times the single replay")
     return ok
 
 

@@ -326,8 +326,12 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
         free = declared
     out: dict[str, Any] = {"name": name, "ok": False}
     try:
+        # the declared-only baseline starts at the nominal values: its replays there are the
+        # nominal ones, already made
+        nominal = (ctx.pop("nominal_results", None)
+                   if name is None and effects is None and not ctx["effects"] else None)
         obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
-                        enable=enable, workers=ctx["workers"])
+                        enable=enable, workers=ctx["workers"], start_results=nominal)
         if name is not None or x_screen is not None:
             # the declared parameters start where the baseline ended, unless their nominal
             # values fit better with the effect in: the baseline's optimum may have moved a
@@ -352,9 +356,11 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
                 free = [dataclasses.replace(f, start=float(v))
                         for f, v in zip(free, starts[best], strict=True)]
                 n_sims = obj.n_sims
+                kept = obj
                 obj = Objective(ctx["runs"], base, free, channels=ctx["channels"],
                                 sigma=ctx["sigma"], enable=enable, workers=ctx["workers"])
                 obj.n_sims += n_sims  # the start evaluations are counted
+                obj.adopt(kept)  # the same model: its evaluations hold (the new start's too)
         # the compass search: every free parameter, a candidate's own ones first (the declared
         # ones start at the baseline's optimum, which may have compensated for the effect)
         keys = sorted((f.key for f in free), key=lambda k: not k.startswith("effects."))
@@ -945,7 +951,8 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     _CTX.clear()
     _CTX.update(runs=runs_l, p0=p0, declared0=declared_fp, channels=chans, sigma=sigma,
                 max_nfev=max_nfev, diff_step=diff_step, block_s=block_s, workers=workers,
-                values={f.key: f.start for f in declared_fp}, effects=())
+                values={f.key: f.start for f in declared_fp}, effects=(),
+                nominal_results=before_res)
     _set_model(())
     # 2. baseline (cheap: only the declared parameters; given 3× the evaluations so that
     # candidates are not credited with the baseline's unfinished convergence)
