@@ -154,6 +154,13 @@ as held-out gain on the bench cases (open-clutch drag 15.4 % -> 18.2 %, drivelin
 the stability check's rivals are the candidates that could. The tests check on every synthetic
 and bench case that the true effect was fitted."""
 
+SCREEN_RECHECK = 0.5
+"""A later step's screen, made with the candidate's own-parameter Jacobian of its first screen,
+is made again with fresh columns if its gain reaches this share of the gain the candidate
+needs (:func:`screen_min_gain`); below it the kept columns' verdict stands (not fitted). On
+``bench-cases/line_sag+clutch_drag`` (three runs) the hopeless screens of steps 2 and 3 then
+cost two replays of each run and their chord steps instead of 2 + k."""
+
 SCREEN_MIN_GAIN = 0.025
 """In-sample gain over the baseline's cost a candidate's screen must predict (or its checked
 step reach) to be fitted in full: half the held-out gain :data:`RULE` asks."""
@@ -437,23 +444,43 @@ def _screen(name: str) -> dict[str, Any]:
             r_n = obj.residual_u(u_n)
             if float(r_n @ r_n) < float(r0 @ r0):
                 u0, r0 = u_n, r_n
-        # the effect's columns by forward differences; the declared ones from the baseline
-        j_own = fd_jacobian(obj, u0, ctx["diff_step"], columns=range(len(declared), len(free)))
-        jac = np.hstack([ctx["base_jac_u"], j_own])
         s_base = float(ctx["base_cost"])
-        # chord steps: the Jacobian is kept, the residual re-evaluated (one replay each)
-        u, r, s_best, pred = u0, r0, float(r0 @ r0), -math.inf
-        u_best = u0
-        for _ in range(SCREEN_STEPS):
-            lin = optimize.lsq_linear(jac, -r, bounds=(-u, 1.0 - u), lsmr_tol="auto")
-            if not math.isfinite(pred):
-                pred = 1.0 - float(np.sum((r + jac @ lin.x) ** 2)) / s_base
-            u_n = np.clip(u + lin.x, 0.0, 1.0)
-            r_n = obj.residual_u(u_n)
-            s_n = float(r_n @ r_n)
-            if s_n >= s_best:
-                break
-            u, r, s_best, u_best = u_n, r_n, s_n, u_n
+
+        def chords(j_own: np.ndarray) -> tuple[float, float, np.ndarray]:
+            """Chord steps: the Jacobian kept, the residual re-evaluated (one replay each)."""
+            jac = np.hstack([ctx["base_jac_u"], j_own])
+            u, r, s_best, pred = u0, r0, float(r0 @ r0), -math.inf
+            u_best = u0
+            for _ in range(SCREEN_STEPS):
+                lin = optimize.lsq_linear(jac, -r, bounds=(-u, 1.0 - u), lsmr_tol="auto")
+                if not math.isfinite(pred):
+                    pred = 1.0 - float(np.sum((r + jac @ lin.x) ** 2)) / s_base
+                u_n = np.clip(u + lin.x, 0.0, 1.0)
+                r_n = obj.residual_u(u_n)
+                s_n = float(r_n @ r_n)
+                if s_n >= s_best:
+                    break
+                u, r, s_best, u_best = u_n, r_n, s_n, u_n
+            return pred, s_best, u_best
+
+        # the effect's own columns: in a later step first the ones of its first screen (the
+        # declared ones always from the step's baseline); if that screen's gain comes within
+        # SCREEN_RECHECK of the gain the candidate needs, it is screened again with fresh
+        # columns, exactly as in its first screen, so that a candidate that may be fitted is
+        # screened (and started) the same way whatever the step
+        kept = ctx["own_jac"].get(name)
+        need = screen_min_gain(len(own), ctx["m_eff"])
+        pred = -math.inf
+        if kept is not None and kept.shape == (r0.size, len(own)):
+            pred, s_best, u_best = chords(kept)
+            out["kept_jacobian"] = True
+        if kept is None or max(pred, 1.0 - s_best / s_base) >= SCREEN_RECHECK * need:
+            j_own = fd_jacobian(obj, u0, ctx["diff_step"],
+                                columns=range(len(declared), len(free)))
+            if kept is None:
+                out["own_jac"] = j_own
+            out["kept_jacobian"] = False
+            pred, s_best, u_best = chords(j_own)
         checked = 1.0 - s_best / s_base
         x1 = {f.key: f.to_x(float(v)) for f, v in zip(free, u_best, strict=True)}
         out.update(ok=True, predicted=pred, checked=checked, gain=max(pred, checked),
@@ -969,6 +996,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     for f in base_findings:
         say(f"baseline: finding: {f}")
     m_eff = base_d["m"] / max(base_d["tau"], 1.0)
+    _CTX.update(m_eff=m_eff, own_jac={})
     outs_of = {c: tuple(o for o in effect_class(c).outputs if o in chans) for c in cands}
     replays = {"nominal": len(runs_l) + probe_sims, "baseline": int(base_d.get("n_sims", 0)),
                "screen": 0, "fit": 0, "refit": 0, "masking": 0, "final": len(runs_l)}
@@ -1165,6 +1193,9 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
             done = dict(zip(by_cost, pool.map(_screen, by_cost), strict=True))
             screens = [done[c] for c in cands]
         for sc in screens:
+            j_own = sc.pop("own_jac", None)
+            if j_own is not None:
+                _CTX["own_jac"][sc["name"]] = j_own
             sc["min_gain"] = screen_min_gain(int(sc.get("k", 0)), m_eff)
             sc["passed"] = bool(sc["ok"] and sc["gain"] >= sc["min_gain"])
             say(f"step {step + 1}: screen {sc['name']}: start "
