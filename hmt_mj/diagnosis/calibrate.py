@@ -378,15 +378,7 @@ class Objective:
         """The replays of every run at ``x`` (inside :meth:`parallel`, the runs in the pool)."""
         key = tuple(float(v) for v in x)
         if key not in self._results:
-            if self._pool is not None and len(self.runs) > 1:
-                t0 = time.perf_counter()
-                results = list(self._pool.map(_replay_result,
-                                              [(key, j) for j in range(len(self.runs))]))
-                self.sim_wall_s += time.perf_counter() - t0
-                self.n_sims += len(self.runs)
-                self._store(key, self._raw_of(results), results)
-            else:
-                self._simulate(key)
+            self._simulate(key)
         return self._results[key]
 
     def raw_residual(self, x: Sequence[float]) -> np.ndarray:
@@ -406,9 +398,14 @@ class Objective:
         return self._cache[key]
 
     def _simulate(self, key: tuple[float, ...]) -> None:
-        p = self.params_at(key)
+        """Replay every run at ``key`` (inside :meth:`parallel`, several runs in the pool)."""
         t0 = time.perf_counter()
-        results = [replay(r, p) for r in self.runs]
+        if self._pool is not None and len(self.runs) > 1:
+            results = list(self._pool.map(_replay_result,
+                                          [(key, j) for j in range(len(self.runs))]))
+        else:
+            p = self.params_at(key)
+            results = [replay(r, p) for r in self.runs]
         self.sim_wall_s += time.perf_counter() - t0
         self.n_sims += len(self.runs)
         self._store(key, self._raw_of(results), results)
@@ -583,14 +580,11 @@ def can_fork() -> bool:
 
 def _replay_part(task: tuple[tuple[float, ...], int]) -> np.ndarray | None:
     """Worker: the raw residual of run ``j`` at point ``x`` (None if the replay failed)."""
-    obj = _POOL_OBJ
-    assert obj is not None, "a pool worker without its objective"
-    x, j = task
     try:
-        res = replay(obj.runs[j], obj.params_at(x))
+        res = _replay_result(task)
     except SimulationError:
         return None
-    return obj._raw_of_run(j, res)
+    return _POOL_OBJ._raw_of_run(task[1], res)
 
 
 def _replay_result(task: tuple[tuple[float, ...], int]) -> RunResult:

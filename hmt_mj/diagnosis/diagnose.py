@@ -1038,8 +1038,10 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
             d.pop("jac_u", None)
         _CTX["values"].update(_values(best_d))
         _set_model(tuple(accepted))
-        if (best_d.get("status") == "converged" and jac is not None
-                and list(best_d["keys"]) == [f.key for f in _CTX["declared"]]):
+        # the accepted fit's Jacobian is the new baseline's if their free parameters agree
+        if jac is not None and list(best_d["keys"]) != [f.key for f in _CTX["declared"]]:
+            jac = None
+        if best_d.get("status") == "converged" and jac is not None:
             # the new baseline is the accepted fit itself: the same model with the same free
             # parameters (the declared ones and the effect's, fitted together), converged and
             # cross-validated; its Jacobian linearises the next step's screens
@@ -1053,9 +1055,8 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
             # a fit that stopped at its evaluation budget is polished once more with its
             # Jacobian and cross-validated as a baseline (no compass search: it starts at the
             # optimum)
-            same = jac is not None and list(best_d["keys"]) == [f.key for f in _CTX["declared"]]
             with _no_search():
-                step_d = _fit_model(None, jac0=jac if same else None)
+                step_d = _fit_model(None, jac0=jac)
             step_d.pop("jac_u", None)
             replays["refit"] += int(step_d.get("n_sims", 0))
             if not step_d.get("ok"):

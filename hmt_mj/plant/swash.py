@@ -8,7 +8,7 @@ exactly (zero-order hold) at the plant period. Plain floats: it runs once per pl
 
 from __future__ import annotations
 
-from typing import Any
+import functools
 
 import numpy as np
 
@@ -23,29 +23,22 @@ def servo_discrete(sw: SwashParams, dt_s: float) -> tuple[
     return second_order_zoh(sw.servo_wn_rad_s, sw.servo_zeta, dt_s)
 
 
-_REST: dict[tuple[Any, ...], tuple[float, np.ndarray, float]] = {}
-"""The plate's rest states already found: (hysteresis weights, istroke0, u0) -> (command,
-play memory, output). Finding one costs a bisection over turning points (6 ms, as much as 3 %
-of a bench replay, which every calibration repeats with the same plate)."""
+@functools.lru_cache(maxsize=256)
+def _rest(sw: SwashParams, istroke0: float, u0: float | None) -> tuple[float, np.ndarray, float]:
+    """The plate's rest state (command, play memory, output), found once per plate and start.
 
-
-def _rest_state(mpi: MPIModel, sw: SwashParams, istroke0: float,
-                u0: float | None) -> tuple[float, np.ndarray, float]:
-    key = (tuple(sw.mpi_r), tuple(sw.mpi_w_h), tuple(sw.mpi_d), tuple(sw.mpi_w_s),
-           float(istroke0), None if u0 is None else float(u0))
-    hit = _REST.get(key)
-    if hit is None:
-        if u0 is None:
-            u, z0 = mpi.rest_state(istroke0)
-        else:
-            u = min(max(float(u0), -1.0), 1.0)
-            z0 = mpi.state_at(istroke0, u)
-        y = float(mpi.apply(np.array([u]), z0)[-1])
-        if len(_REST) > 256:
-            _REST.clear()
-        hit = _REST[key] = (float(u), np.array(z0, dtype=float), y)
-    u, z0, y = hit
-    return u, z0.copy(), y
+    Finding it costs a bisection over turning points (6 ms, as much as 3 % of a bench replay,
+    which every calibration repeats with the same plate). The memory is read-only: copy it.
+    """
+    mpi = mpi_from_params(sw)
+    if u0 is None:
+        u, z0 = mpi.rest_state(istroke0)
+    else:
+        u = min(max(float(u0), -1.0), 1.0)
+        z0 = mpi.state_at(istroke0, u)
+    z = np.array(z0, dtype=float)
+    z.flags.writeable = False
+    return float(u), z, float(mpi.apply(np.array([u]), z0)[-1])
 
 
 class SwashPlate:
@@ -81,8 +74,8 @@ class SwashPlate:
         ``u0``, the command known to hold it there (a measured run's first valve command): the
         memory in which ``u0`` gives ``istroke0`` (:meth:`MPIModel.state_at`).
         """
-        u0, z0, self.y = _rest_state(self._mpi, self._sw, istroke0, u0)
-        self._stream = self._mpi.stream(z0)
+        u0, z0, self.y = _rest(self._sw, float(istroke0), None if u0 is None else float(u0))
+        self._stream = self._mpi.stream(z0.copy())
         self.u = u0
         self.x = self.y
         self.v = 0.0
