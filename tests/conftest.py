@@ -42,6 +42,19 @@ def pytest_sessionstart(session: pytest.Session) -> None:
                     returncode=3)
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Keep each module's tests on one pytest-xdist worker (``--dist loadgroup``, pyproject).
+
+    A test without an ``xdist_group`` mark of its own is grouped by its module, so that a
+    module-scoped fixture (a launch run, a ramp, a diagnosis) is computed once, not once per
+    worker. A module whose tests share several costly results (the diagnosis of each bench
+    case) marks its tests with a group per result, and those groups spread over the workers.
+    """
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
+
+
 def _shared_or_skip(*parts: str) -> Path:
     sd = find_shared()
     p = sd.joinpath(*parts) if sd is not None else None

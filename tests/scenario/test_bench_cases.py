@@ -74,10 +74,16 @@ NOT_YET = {"hsu_leak_growth": (
 """Cases the diagnosis does not get right yet, and why (strict: a pass is reported)."""
 
 
+def group(case: str) -> pytest.MarkDecorator:
+    """The pytest-xdist group of the tests that read ``diagnosed(case)``: each case's diagnosis
+    is computed on one worker, once (tests/conftest.py)."""
+    return pytest.mark.xdist_group(f"bench-case-{case}")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("case", [
-    pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=NOT_YET[c])) if c in NOT_YET
-    else c for c in EXPECTED])
+    pytest.param(c, marks=[group(c), *([pytest.mark.xfail(strict=True, reason=NOT_YET[c])]
+                                       if c in NOT_YET else [])]) for c in EXPECTED])
 def test_diagnosis_of_the_independent_cases(diagnosed, case: str):
     d = diagnosed(case)
     want = EXPECTED[case]
@@ -103,8 +109,9 @@ EXTRA = {"shaft_compliance": (
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", [
-    pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=(NOT_YET | EXTRA)[c]))
-    if c in NOT_YET or c in EXTRA else c for c in EXPECTED])
+    pytest.param(c, marks=[group(c), *([pytest.mark.xfail(strict=True, reason=(NOT_YET | EXTRA)[c])]
+                                       if c in NOT_YET or c in EXTRA else [])])
+    for c in EXPECTED])
 def test_forward_selection_finds_the_whole_set(diagnosed, case: str):
     """issue 12 points 1, 2 and 4: the whole set, in order, and nothing more; every accepted
     effect selected in ≥ 80 % of the resamples; line sag + drag: both, line sag first."""
@@ -127,6 +134,7 @@ def test_forward_selection_finds_the_whole_set(diagnosed, case: str):
 
 
 @pytest.mark.slow
+@group("none")
 def test_declared_calibration_recovers_the_true_values(diagnosed, bench_cases_dir: Path):
     """issue 11 point 3 on bench-cases/none: μ ±5 %, a_dis ±10 %, C_L ±20 % of the truth
     (nominal × (1 + d), INDEX.md), each true value inside its 95 % interval, and no finding."""
@@ -145,6 +153,7 @@ def test_declared_calibration_recovers_the_true_values(diagnosed, bench_cases_di
 
 
 @pytest.mark.slow
+@group("none")
 def test_residual_of_the_plant_without_effects(diagnosed):
     """issue 11 point 4 on bench-cases/none after the declared calibration: input and output
     torque ≤ 3 N·m RMS, HSU pressure ≤ 2.5 bar, output speed ≤ 1.5 r/min (its sensor noise is
@@ -166,6 +175,7 @@ def test_residual_of_the_plant_without_effects(diagnosed):
 
 
 @pytest.mark.slow
+@group("none")
 def test_shift_quality_of_the_calibrated_model(diagnosed, bench_cases_dir: Path):
     """issue 14 point 5: the model a TCU is tuned on (the declared calibration of the three
     sub-shift runs of bench-cases/none, nothing accepted) reproduces every measured shift —
