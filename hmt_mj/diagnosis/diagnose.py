@@ -14,7 +14,9 @@ Procedure (``docs/diagnosis.md`` explains the choices):
    in-sample gains over the baseline's cost both stay below :func:`screen_min_gain` (half the
    held-out gain the rule asks, or half the in-sample gain its ΔBIC threshold needs with the
    effect's parameters, whichever is larger) is not fitted in full, nor is one whose screen
-   gain is below :data:`SCREEN_DOMINANCE` of the step's best. The screen costs
+   gain is below :data:`SCREEN_DOMINANCE` of the step's best, nor one whose parameters change
+   no residual sample at all (its finite-difference columns exactly zero: a swash-plate rate
+   limit on runs at constant stroke), which neither a screen nor a fit can move. The screen costs
    ``2 + k_effect`` replays of each run, a full fit ``search + nfev·(k + 1)`` (k ≈ 10).
 4. **Candidates.** Every candidate that passed the screen is switched on and its key
    parameters (:func:`candidate_parameters`) are fitted together with the declared ones,
@@ -474,6 +476,7 @@ def _screen(name: str) -> dict[str, Any]:
         if kept is not None and kept.shape == (r0.size, len(own)):
             pred, s_best, u_best = chords(kept)
             out["kept_jacobian"] = True
+        j_own = kept
         if kept is None or max(pred, 1.0 - s_best / s_base) >= SCREEN_RECHECK * need:
             j_own = fd_jacobian(obj, u0, ctx["diff_step"],
                                 columns=range(len(declared), len(free)))
@@ -481,6 +484,9 @@ def _screen(name: str) -> dict[str, Any]:
                 out["own_jac"] = j_own
             out["kept_jacobian"] = False
             pred, s_best, u_best = chords(j_own)
+        # parameters that change no residual sample: the linearised gain is the declared
+        # parameters' alone, and a full fit could not move them either (zero gradient)
+        out["inert"] = bool(not np.any(j_own))
         checked = 1.0 - s_best / s_base
         x1 = {f.key: f.to_x(float(v)) for f, v in zip(free, u_best, strict=True)}
         out.update(ok=True, predicted=pred, checked=checked, gain=max(pred, checked),
@@ -1198,11 +1204,13 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
             if j_own is not None:
                 _CTX["own_jac"][sc["name"]] = j_own
             sc["min_gain"] = screen_min_gain(int(sc.get("k", 0)), m_eff)
-            sc["passed"] = bool(sc["ok"] and sc["gain"] >= sc["min_gain"])
+            sc["passed"] = bool(sc["ok"] and sc["gain"] >= sc["min_gain"]
+                                and not sc.get("inert"))
             say(f"step {step + 1}: screen {sc['name']}: start "
                 f"{100 * sc.get('start_gain', math.nan):.1f} %, predicted "
                 f"{100 * sc['predicted']:.1f} %, checked {100 * sc['checked']:.1f} % "
-                f"({'fit' if sc['passed'] else 'not fitted'}, {sc['n_sims']} replays, "
+                f"({'fit' if sc['passed'] else 'inert' if sc.get('inert') else 'not fitted'}, "
+                f"{sc['n_sims']} replays, "
                 f"{sc['wall_s']:.1f} s)")
         # at most SCREEN_TOP full fits, the best screens first
         ranked_sc = sorted((sc for sc in screens if sc["passed"]), key=lambda sc: -sc["gain"])
@@ -1232,6 +1240,9 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
             cand = _candidate(fitted[c], c, base_d, m_eff, outs, _CTX["sigma"])
         else:
             why = (sc.get("message") or "screen failed") if not sc["ok"] else (
+                "screened out: its parameters change no output of these runs (their "
+                "finite-difference columns are exactly zero), so the runs cannot identify it"
+                if sc.get("inert") else
                 f"screened out: its screen's gain ({100 * sc['gain']:.1f} %) is not among the "
                 f"{SCREEN_TOP} best of the step" if sc.get("below_top") else
                 f"screened out: its screen's gain ({100 * sc['gain']:.1f} %) is below "

@@ -96,6 +96,11 @@ def test_diagnosis_of_the_independent_cases(diagnosed, case: str):
         assert next(c for c in d.ranking if c.name == want[0]).fitted
         # issue 12 point 2: selected in at least 80 % of the time-block resamples
         assert d.steps[0].ranking[0].inclusion >= 0.8
+    # the sub-shift runs hold the stroke through the shift (the bench TCU's valve command moves
+    # by ~0.01, a servo rate far below the rate limit's lower bound of 0.5 1/s): a swash-plate
+    # rate limit changes no output, and its screen says so instead of fitting it
+    swash = next(c for c in d.steps[0].ranking if c.name == "swash_rate_limit")
+    assert swash.screen["inert"] and not swash.fitted, swash.message
 
 
 EXTRA = {"shaft_compliance": (
