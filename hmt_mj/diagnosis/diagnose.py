@@ -1178,6 +1178,25 @@ def _set_model(effects: tuple[str, ...]) -> None:
     _CTX.update(effects=effects, base=base, declared=free)
 
 
+def _screened_out(sc: Mapping[str, Any]) -> str:
+    """Why a candidate was not fitted in full, from its screen (:func:`_screen`)."""
+    if not sc["ok"]:
+        return sc.get("message") or "screen failed"
+    if sc.get("inert"):
+        return ("screened out: its parameters change no output of these runs (their "
+                "finite-difference columns are exactly zero), so the runs cannot identify it")
+    if sc.get("below_top"):
+        return (f"screened out: its screen's gain ({100 * sc['gain']:.1f} %) is not among the "
+                f"{SCREEN_TOP} best of the step")
+    if sc.get("dominated"):
+        return (f"screened out: its screen's gain ({100 * sc['gain']:.1f} %) is below "
+                f"{100 * SCREEN_DOMINANCE:.0f} % of the step's best "
+                f"({100 * sc['dominated']:.1f} %): it cannot outrank it")
+    return (f"screened out: the linearised fit predicts an in-sample gain of "
+            f"{100 * sc['predicted']:.1f} % and its step reaches {100 * sc['checked']:.1f} "
+            f"% < {100 * sc['min_gain']:.1f} % (half the gains the rule asks)")
+
+
 def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
             outs_of: Mapping[str, tuple[str, ...]], step: int,
             say: Callable[[str], None]) -> tuple[list[Candidate], dict[str, Any], list[dict]]:
@@ -1206,12 +1225,11 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
             sc["min_gain"] = screen_min_gain(int(sc.get("k", 0)), m_eff)
             sc["passed"] = bool(sc["ok"] and sc["gain"] >= sc["min_gain"]
                                 and not sc.get("inert"))
+            verdict = "fit" if sc["passed"] else "inert" if sc.get("inert") else "not fitted"
             say(f"step {step + 1}: screen {sc['name']}: start "
                 f"{100 * sc.get('start_gain', math.nan):.1f} %, predicted "
                 f"{100 * sc['predicted']:.1f} %, checked {100 * sc['checked']:.1f} % "
-                f"({'fit' if sc['passed'] else 'inert' if sc.get('inert') else 'not fitted'}, "
-                f"{sc['n_sims']} replays, "
-                f"{sc['wall_s']:.1f} s)")
+                f"({verdict}, {sc['n_sims']} replays, {sc['wall_s']:.1f} s)")
         # at most SCREEN_TOP full fits, the best screens first
         ranked_sc = sorted((sc for sc in screens if sc["passed"]), key=lambda sc: -sc["gain"])
         for sc in ranked_sc[SCREEN_TOP:]:
@@ -1239,18 +1257,7 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
         if c in fitted:
             cand = _candidate(fitted[c], c, base_d, m_eff, outs, _CTX["sigma"])
         else:
-            why = (sc.get("message") or "screen failed") if not sc["ok"] else (
-                "screened out: its parameters change no output of these runs (their "
-                "finite-difference columns are exactly zero), so the runs cannot identify it"
-                if sc.get("inert") else
-                f"screened out: its screen's gain ({100 * sc['gain']:.1f} %) is not among the "
-                f"{SCREEN_TOP} best of the step" if sc.get("below_top") else
-                f"screened out: its screen's gain ({100 * sc['gain']:.1f} %) is below "
-                f"{100 * SCREEN_DOMINANCE:.0f} % of the step's best ({100 * sc['dominated']:.1f} "
-                "%): it cannot outrank it" if sc.get("dominated") else
-                f"screened out: the linearised fit predicts an in-sample gain of "
-                f"{100 * sc['predicted']:.1f} % and its step reaches {100 * sc['checked']:.1f} "
-                f"% < {100 * sc['min_gain']:.1f} % (half the gains the rule asks)")
+            why = _screened_out(sc)
             cand = Candidate(name=c, parameters=[], cost=math.nan, heldout=math.nan,
                              gain_cv=math.nan, aic=math.nan, bic=math.nan, delta_bic=math.nan,
                              output_gain=math.nan, outputs=outs, errors=[], ok=sc["ok"],

@@ -80,10 +80,14 @@ def group(case: str) -> pytest.MarkDecorator:
     return pytest.mark.xdist_group(f"bench-case-{case}")
 
 
+def cases(not_met: dict[str, str]) -> list:
+    """Every case of EXPECTED in its xdist group, those in ``not_met`` as strict xfails."""
+    return [pytest.param(c, marks=[group(c)] + ([pytest.mark.xfail(strict=True, reason=not_met[c])]
+                                                if c in not_met else [])) for c in EXPECTED]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("case", [
-    pytest.param(c, marks=[group(c), *([pytest.mark.xfail(strict=True, reason=NOT_YET[c])]
-                                       if c in NOT_YET else [])]) for c in EXPECTED])
+@pytest.mark.parametrize("case", cases(NOT_YET))
 def test_diagnosis_of_the_independent_cases(diagnosed, case: str):
     d = diagnosed(case)
     want = EXPECTED[case]
@@ -113,10 +117,7 @@ EXTRA = {"shaft_compliance": (
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", [
-    pytest.param(c, marks=[group(c), *([pytest.mark.xfail(strict=True, reason=(NOT_YET | EXTRA)[c])]
-                                       if c in NOT_YET or c in EXTRA else [])])
-    for c in EXPECTED])
+@pytest.mark.parametrize("case", cases(NOT_YET | EXTRA))
 def test_forward_selection_finds_the_whole_set(diagnosed, case: str):
     """issue 12 points 1, 2 and 4: the whole set, in order, and nothing more; every accepted
     effect selected in ≥ 80 % of the resamples; line sag + drag: both, line sag first."""
