@@ -5,7 +5,8 @@
 Replays the three sub-shift runs of ../shared/bench-cases/CASE/ with the nominal parameters,
 calibrates the given parameters on them together and prints the fitted values against the
 truth INDEX.md gives for case `none` (nominal x (1 + deviation)), the findings and the per-channel
-RMS before and after (bar, r/min, N·m). Loss drags get bounds 0.25-8x nominal. The diagnosis's
+RMS before and after (bar, r/min, N·m). KEY,KEY,... may be DECLARED; bounds as the diagnosis
+gives them (``diagnose.declared_parameter``: loss drags 0.25-8x nominal). The diagnosis's
 baseline is ``diagnose.DECLARED`` with MAX_NFEV 18 and SEARCH_EVALS 36.
 
 Environment: ``OVR`` a JSON object of parameter overrides for the start model
@@ -19,8 +20,8 @@ import time
 
 import numpy as np
 
-from hmt_mj.diagnosis.calibrate import Objective, calibrate, free_parameter
-from hmt_mj.diagnosis.diagnose import fit_channels
+from hmt_mj.diagnosis.calibrate import Objective, calibrate
+from hmt_mj.diagnosis.diagnose import DECLARED, declared_parameter, fit_channels
 from hmt_mj.diagnosis.replay import compare, replay
 from hmt_mj.io.measurement.readers import load_run
 from hmt_mj.params import Params
@@ -38,7 +39,8 @@ def show(errs):
 
 
 def main() -> None:
-    case, keys = sys.argv[1], sys.argv[2].split(",")
+    case = sys.argv[1]
+    keys = list(DECLARED) if sys.argv[2] == "DECLARED" else sys.argv[2].split(",")
     max_nfev, search = int(sys.argv[3]), int(sys.argv[4])
     names = ["subshift-12-nodelay", "subshift-12-100nm", "subshift-12-300nm"]
     runs = [load_run(shared_dir() / "bench-cases" / case / f"{n}.json") for n in names]
@@ -48,8 +50,7 @@ def main() -> None:
         print("before", r.name, show(b), flush=True)
     chans = fit_channels(runs, before)
     print("channels", chans, flush=True)
-    fps = [free_parameter(p0, k, rel=(0.25, 8.0)) if "drag" in k else free_parameter(p0, k)
-           for k in keys]
+    fps = [declared_parameter(p0, k) for k in keys]
     t = time.time()
     obj = Objective(runs, p0, fps, channels=chans)
     cal = calibrate(runs, fps, p0, channels=chans, max_nfev=max_nfev, search_evals=search,

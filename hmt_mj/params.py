@@ -377,11 +377,22 @@ class SupplyParams(ParamsBase):
 
 @dataclass(frozen=True, kw_only=True)
 class DriveParams(ParamsBase):
-    """The bench's traction motor: a speed loop with finite torque on the input shaft."""
+    """The bench's traction motor: a PI speed loop with finite torque on the input shaft.
+
+    The drive torque is ``k_v·(w_set − w) + k_i·∫(w_set − w) dt``, limited to ``torque_limit_nm``;
+    the proportional part is a MuJoCo velocity actuator (every step), the integral is updated
+    once per plant period (:func:`hmt_mj.sim.loop.simulate`).
+    """
 
     speed_gain_nm_s_rad: float = sourced(
-        400.0, "assumed: stiff speed loop, about 2.5 r/min droop at 100 N·m", "N·m·s/rad",
+        50.0, "assumed: proportional gain of the speed loop; with integral_gain_nm_rad and the "
+        "rotor a load step is recovered in about 60 ms without droop, as the input speed of "
+        "the bench runs in shared/bench recovers after each sub-shift", "N·m·s/rad",
         lo=0.0, lo_open=True)
+    integral_gain_nm_rad: float = sourced(
+        1000.0, "assumed: integral gain of the speed loop (PI: no droop at steady state; 0 makes "
+        "it proportional only); with the rotor and the HMT input, about 7 Hz, damping ratio "
+        "about 1", "N·m/rad", lo=0.0)
     torque_limit_nm: float = sourced(1500.0, "assumed: traction motor peak torque", "N·m",
                                      lo=0.0, lo_open=True)
     rotor_inertia_kgm2: float = sourced(

@@ -143,6 +143,10 @@ class FreeParameter:
         SI unit.
     log : bool
         Whether the solver moves it on a logarithmic scale.
+    lo_limit, hi_limit : bool
+        Whether ``lo`` (``hi``) is the end of the parameter's physically valid range (its
+        metadata bound: an efficiency of 1, a drag of 0), not a plausibility bound around its
+        start value.
     """
 
     key: str
@@ -151,6 +155,8 @@ class FreeParameter:
     hi: float
     unit: str = ""
     log: bool = False
+    lo_limit: bool = False
+    hi_limit: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.lo) and math.isfinite(self.hi) and self.lo < self.hi):
@@ -218,7 +224,10 @@ def free_parameter(params: Params, key: str, *, lo: float | None = None,
         lo = float(m_lo or 0.0) + 1e-6 * max(abs(hi), 1e-30)
     log = lo > 0 and hi / lo > 20.0
     return FreeParameter(key=key, start=x0, lo=float(lo), hi=float(hi),
-                         unit=str(meta.get("unit", "")), log=log)
+                         unit=str(meta.get("unit", "")), log=log,
+                         lo_limit=m_lo is not None and not meta.get("lo_open")
+                         and float(lo) == float(m_lo),
+                         hi_limit=m_hi is not None and float(hi) == float(m_hi))
 
 
 # --------------------------------------------------------------------------------------------
@@ -700,7 +709,8 @@ class CalibrationResult:
             rows.append({"parameter": f.key, "unit": f.unit, "start": float(self.x0[i]),
                          "value": float(self.x[i]), "stderr": float(self.stderr[i]),
                          "ci95_lo": float(self.ci95[i, 0]), "ci95_hi": float(self.ci95[i, 1]),
-                         "lo": f.lo, "hi": f.hi,
+                         "lo": f.lo, "hi": f.hi, "lo_limit": f.lo_limit,
+                         "hi_limit": f.hi_limit,
                          "at_bound": bool(min(self.x[i] - f.lo, f.hi - self.x[i])
                                           <= 1e-3 * (f.hi - f.lo))})
         return rows
@@ -722,8 +732,12 @@ def findings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
 
     A fitted parameter at a bound means that the model cannot reach the data inside the
     physically valid range: the declared physics cannot fit these runs (something the model
-    lacks is being absorbed). An infinite (or undefined) interval means the runs do not
-    identify it. Each is one sentence; an empty list means neither happened.
+    lacks is being absorbed). At the end of the physically valid range itself (``lo_limit``,
+    ``hi_limit``: a mesh efficiency of 1) the sentence says so instead: there the value may be
+    the truth (a plant without mesh losses has η = 1) or the data may ask for more than is
+    physical, and the fit cannot tell the two apart. An infinite (or undefined) interval
+    means the runs do not identify it. Each is one sentence; an empty list means neither
+    happened.
 
     Parameters
     ----------
@@ -741,8 +755,13 @@ def findings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
         at_lo, at_hi = v - lo <= tol, hi - v <= tol
         if at_lo or at_hi:
             side = "lower" if at_lo else "upper"
-            out.append(f"the declared physics cannot fit these runs: {key} sits at its {side} "
-                       f"bound ({v:.4g}{unit}, bounds [{lo:.4g}, {hi:.4g}])")
+            if r.get("lo_limit" if at_lo else "hi_limit"):
+                out.append(f"{key} sits at the {side} end of its physically valid range "
+                           f"({v:.4g}{unit}, range [{lo:.4g}, {hi:.4g}]): these runs put it "
+                           "there, or would put it beyond")
+            else:
+                out.append(f"the declared physics cannot fit these runs: {key} sits at its "
+                           f"{side} bound ({v:.4g}{unit}, bounds [{lo:.4g}, {hi:.4g}])")
         ci = (float(r.get("ci95_lo", math.nan)), float(r.get("ci95_hi", math.nan)))
         se = float(r.get("stderr", math.nan))
         if not (math.isfinite(se) and all(math.isfinite(c) for c in ci)):

@@ -91,6 +91,7 @@ from hmt_mj.units import display_unit
 
 __all__ = [
     "DECLARED",
+    "DECLARED_DRAG_REL",
     "MAX_EFFECTS",
     "RESAMPLES",
     "RULE",
@@ -103,6 +104,7 @@ __all__ = [
     "Step",
     "candidate_parameters",
     "condition_number",
+    "declared_parameter",
     "diagnose",
     "fit_channels",
     "inclusion_frequency",
@@ -111,16 +113,38 @@ __all__ = [
 
 DECLARED: tuple[str, ...] = ("clutch.mu", "clutch.fill_time_s", "clutch.a_dis_s",
                              "hsu.leakage_m3_s_pa", "clutch.a_eng_s", "losses.hsu_pump_eta_hm",
-                             "losses.hsu_motor_eta_hm")
+                             "losses.hsu_motor_eta_hm", "losses.mesh_eta_planetary",
+                             "losses.drag_input_nm_s_rad")
 """Declared parameters calibrated with every model (the baseline's free set).
 
 The clutch's friction, fill, rise and dump, the HSU's leakage and its two mechanical-hydraulic
-efficiencies: the declared physics that sub-shift runs identify (docs/diagnosis.md, "The
-independent bench without effects"). The viscous drags, the kissing pressure and the mesh
-efficiencies are declared physics too, but sub-shift runs do not pin them: calibrated with the
-others on shared/bench-cases/none, the drags moved 25-75 % between leave-one-run-out refits
-and traded against the efficiencies, and freeing them moved μ from +2 % to +4 % of its true
-value."""
+efficiencies, and the split of the mechanical losses into a part that grows with the load (the
+planetary's mesh efficiency, which the power of every range passes) and a part that does not
+(the input shaft's drag, which at the bench's constant input speed also stands for the charge
+pump's torque): the declared physics that sub-shift runs at two loads identify
+(docs/diagnosis.md, "The independent bench without effects"). The split needs the replay's PI
+drive: with the former proportional one, the replayed input speed's sensor noise hid it and the
+drags traded against the efficiencies. The other drags, the other meshes and the kissing
+pressure stay at their declared values: sub-shift runs do not separate them from these (freed as
+well, the range gears' mesh efficiency took a ±6 % interval and moved the leakage coefficient's
+interval off its true value on shared/bench-cases/none; the e_p and m_R gears' were not
+identified at all)."""
+
+DECLARED_DRAG_REL: tuple[float, float] = (0.25, 8.0)
+"""Bounds of a declared viscous drag relative to its nominal value: the nominal drags are
+orders of magnitude (``LossParams``), not measurements (the other declared parameters get
+0.5-2×, :func:`hmt_mj.diagnosis.calibrate.free_parameter`)."""
+
+
+def declared_parameter(params: Params, key: str) -> FreeParameter:
+    """The :class:`FreeParameter` of one declared parameter.
+
+    A viscous drag gets :data:`DECLARED_DRAG_REL`; the others ``free_parameter``'s defaults.
+    """
+    if key.startswith("losses.drag_"):
+        return free_parameter(params, key, rel=DECLARED_DRAG_REL)
+    return free_parameter(params, key)
+
 
 RULE: Mapping[str, float] = {"min_gain_cv": 0.05, "max_delta_bic": -10.0,
                              "min_output_gain": 0.20, "min_inclusion": 0.80, "max_cond": 1e4}
@@ -394,6 +418,7 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
         out.update(ok=True, keys=list(cal.names), x=cal.x.tolist(), x0=cal.x0.tolist(),
                    stderr=cal.stderr.tolist(), ci95=cal.ci95.tolist(),
                    units=[f.unit for f in cal.free], bounds=[[f.lo, f.hi] for f in cal.free],
+                   limits=[[f.lo_limit, f.hi_limit] for f in cal.free],
                    cost=cal.cost, cost0=cal.cost0, m=cal.n_residuals, tau=cal.tau,
                    status=cal.status.value, message=cal.message, heldout=held,
                    errors=errors, n_sims=obj.n_sims, trace=list(cal.cost_trace),
@@ -513,7 +538,8 @@ class Candidate:
     name : str
         Effect name (as the library names it).
     parameters : list of dict
-        Fitted parameters: key, value, stderr, ci95, unit, start, bounds.
+        Fitted parameters: key, value, stderr, ci95, unit, start, bounds, limits (whether
+        each bound is the end of the physically valid range).
     cost : float
         Weighted cost of the full fit.
     heldout : float
@@ -974,7 +1000,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     if not chans:
         raise InputError("diagnose: no output channel common to every run to fit")
     resid_before = [analyse(r, res, chans) for r, res in zip(runs_l, before_res, strict=True)]
-    declared_fp = [free_parameter(p0, k) for k in declared]
+    declared_fp = [declared_parameter(p0, k) for k in declared]
     # the weights from the nominal replays just made (the declared parameters at their
     # nominal values are p0 itself)
     probe = Objective(runs_l, p0, declared_fp, channels=chans, start_results=before_res)
@@ -1348,17 +1374,20 @@ def _parameters(d: Mapping[str, Any]) -> list[dict[str, Any]]:
 
     A record without its start values (``x0``) gives the fitted ones as the start.
     """
+    limits = d.get("limits", [[False, False]] * len(d["keys"]))
     return [{"key": k, "value": x, "stderr": se, "ci95": ci, "unit": u, "start": x0,
-             "bounds": b}
-            for k, x, se, ci, u, x0, b in zip(d["keys"], d["x"], d["stderr"], d["ci95"],
-                                              d["units"], d.get("x0", d["x"]), d["bounds"],
-                                              strict=True)]
+             "bounds": b, "limits": lim}
+            for k, x, se, ci, u, x0, b, lim in zip(d["keys"], d["x"], d["stderr"], d["ci95"],
+                                                   d["units"], d.get("x0", d["x"]), d["bounds"],
+                                                   limits, strict=True)]
 
 
 def _findings_of(parameters: Sequence[Mapping[str, Any]]) -> list[str]:
     """:func:`hmt_mj.diagnosis.calibrate.findings` of :attr:`Candidate.parameters` entries."""
     return findings([{"parameter": q["key"], "value": q["value"], "unit": q["unit"],
-                      "lo": q["bounds"][0], "hi": q["bounds"][1], "stderr": q["stderr"],
+                      "lo": q["bounds"][0], "hi": q["bounds"][1],
+                      "lo_limit": q.get("limits", (False, False))[0],
+                      "hi_limit": q.get("limits", (False, False))[1], "stderr": q["stderr"],
                       "ci95_lo": q["ci95"][0], "ci95_hi": q["ci95"][1]} for q in parameters])
 
 

@@ -3,15 +3,19 @@
 A replay feeds the run's *inputs* (``role == "input"`` in :data:`hmt_mj.io.measurement.CHANNELS`)
 to the model from the run's declared initial state:
 
-* ``w_in_rad_s`` is the input shaft's measured speed, which the traction motor held: the
-  model's speed loop gets it as its set point plus the droop that the measured input torque
-  needs, ``w_set = w_meas + tq_in_meas/k_v`` (without ``tq_in_nm``, the measured speed alone,
-  and the replayed shaft runs ``T/k_v`` slow: 0.13 rad/s at 50 N·m, which the motor speed
-  carries through the planetary). ``tq_load_nm`` is the dynamometer's load torque set point.
-  Both are linearly interpolated onto the plant grid. The measured speed and torque are first
-  low-pass filtered (zero-phase 2nd-order Butterworth, :data:`W_IN_CUTOFF_HZ`): the speed
-  loop's gain (400 N·m·s/rad) would otherwise turn 0.5 r/min of sensor noise into ±20 N·m of
-  drive torque;
+* ``w_in_rad_s`` is the input shaft's measured speed, which the bench's traction motor held
+  with its speed loop. The model's drive is that loop (:class:`hmt_mj.params.DriveParams`: PI,
+  with the rotor's inertia on the motor side of the input-torque sensor). Its set point is the
+  measured speed low-pass filtered at :data:`SET_POINT_CUTOFF_HZ` (zero-phase 2nd-order
+  Butterworth): what the bench was asked to hold. The dips and recoveries at each shift are
+  left for the model's loop to make from the model's own load, so the replayed input speed and
+  input torque are both outputs of the model, and at a lock-up (where the whole drivetrain is
+  geared to the input shaft and the output torque follows the input's acceleration) the model's
+  acceleration comes from its loads, not from differentiating a noisy speed. With a
+  proportional loop alone (``drive.integral_gain_nm_rad`` = 0) the set point is instead the
+  measured speed plus the droop the measured input torque needs, ``w_set = w_meas +
+  tq_in_meas/k_v``, both filtered at :data:`W_IN_CUTOFF_HZ`. ``tq_load_nm`` is the
+  dynamometer's load torque set point. Both are linearly interpolated onto the plant grid;
 * ``u_stroke`` (the swash-plate valve command the bench TCU actually sent) and the on/off valve
   commands ``cmd_cl1`` … ``cmd_rev`` are played back by :class:`ReplayTcu` with a zero-order
   hold at the run's sample times;
@@ -73,7 +77,14 @@ residual; during the pre-roll it settles on the run's first set points."""
 
 
 W_IN_CUTOFF_HZ = 25.0
-"""Cut-off of the zero-phase low-pass applied to the measured input speed, Hz."""
+"""Cut-off of the zero-phase low-pass applied to the measured input speed and torque when the
+drive is a proportional speed loop alone (``drive.integral_gain_nm_rad`` = 0), Hz."""
+
+SET_POINT_CUTOFF_HZ = 1.0
+"""Cut-off of the zero-phase low-pass that turns the measured input speed into the PI speed
+loop's set point, Hz: it keeps what the bench's operator or TCU asked for (the bench runs hold
+a constant speed) and leaves out the dips and recoveries that the drive's own loop makes at each
+shift (≈ 60 ms), which the replay's loop must make itself."""
 
 VALVE_CHANNELS: tuple[str, ...] = tuple(f"cmd_{c.lower()}" for c in CLUTCH_NAMES)
 """Valve command channels in :data:`hmt_mj.interface.CLUTCH_NAMES` order."""
@@ -251,8 +262,8 @@ MIN_REPLAY_SAMPLES = 16
 
 :func:`smooth_speed` returns the measured input speed *unfiltered* below 16 samples (its
 zero-phase 2nd-order Butterworth pads 9 samples at each end, which must lie inside the run).
-A shorter run would drive the model's speed loop with raw sensor noise (0.5 r/min becomes
-±20 N·m, module docstring), so its residual would measure that noise, not the model."""
+A shorter run would drive the model's speed loop with raw sensor noise as its set point, so its
+residual would measure that noise, not the model."""
 
 
 def replay_params(params: Params) -> Params:
@@ -339,10 +350,14 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
     n = round(duration / plant_dt) + 1 + n_pre
     t0_sim = t0 - n_pre * plant_dt
     grid = t0_sim + np.arange(n) * plant_dt  # np.interp holds the first sample before t0
-    w_set = smooth_speed(np.asarray(run["w_in_rad_s"]), run.sample_rate_hz)
-    if run.has("tq_in_nm"):  # the droop the measured torque needs (see the module docstring)
-        w_set = w_set + smooth_speed(np.asarray(run["tq_in_nm"]), run.sample_rate_hz) / (
-            p.drive.speed_gain_nm_s_rad)
+    if p.drive.integral_gain_nm_rad > 0.0:  # PI: the set point only (module docstring)
+        w_set = smooth_speed(np.asarray(run["w_in_rad_s"]), run.sample_rate_hz,
+                             SET_POINT_CUTOFF_HZ)
+    else:
+        w_set = smooth_speed(np.asarray(run["w_in_rad_s"]), run.sample_rate_hz)
+        if run.has("tq_in_nm"):  # the droop the measured torque needs
+            w_set = w_set + smooth_speed(np.asarray(run["tq_in_nm"]), run.sample_rate_hz) / (
+                p.drive.speed_gain_nm_s_rad)
     w_in = np.interp(grid, t_run, w_set)
     tq_load = np.interp(grid, t_run, run["tq_load_nm"])
     tcu = ReplayTcu(run, period_s=plant_dt, initial_valves=init.engaged(), u0=0.0)
@@ -359,7 +374,8 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
 def smooth_speed(w: np.ndarray, fs_hz: float, cutoff_hz: float = W_IN_CUTOFF_HZ) -> np.ndarray:
     """Zero-phase 2nd-order Butterworth low-pass of a measured input signal.
 
-    The input speed, and the input torque that sets the speed loop's droop.
+    The input speed (the set point of the model's speed loop), and the input torque that sets a
+    proportional loop's droop.
     """
     from scipy import signal
 

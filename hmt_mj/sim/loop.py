@@ -118,14 +118,21 @@ def _profile(value: Profile, t: np.ndarray, name: str) -> np.ndarray:
 
 def _steady_state(hm: HmtModel, data: mujoco.MjData, hsu: HsuCoupling, init: InitialState,
                   istroke: float, w_in_target: float, tq_load: float,
-                  caps: Sequence[float], losses: MechanicalLosses, p_line_pa: float) -> None:
+                  caps: Sequence[float], losses: MechanicalLosses, p_line_pa: float) -> float:
     """Put the rig in steady state: consistent speeds, the static HSU pressure and drive torque.
 
     Accelerations are affine in the HSU pressure and the input torque, so two unknowns are
     solved from three ``mj_forward`` evaluations so that the input and output accelerate
-    neither. The input starts at the speed-loop droop that produces that torque. The
-    mechanical losses (``losses``) are written from each iteration's solution, so the next
-    iteration solves with them.
+    neither. With a PI speed loop (``drive.integral_gain_nm_rad`` > 0) the input starts at its
+    set point and the integral holds that torque; with a proportional loop alone, at the droop
+    that produces it. The mechanical losses (``losses``) are written from each iteration's
+    solution, so the next iteration solves with them.
+
+    Returns
+    -------
+    float
+        The speed loop's integral state: the offset of the drive's set point, rad/s, that
+        makes its torque at zero speed error.
     """
     m = hm.model
     p = hm.params
@@ -134,6 +141,7 @@ def _steady_state(hm: HmtModel, data: mujoco.MjData, hsu: HsuCoupling, init: Ini
     d_in, d_out = hm.ids.dof["input"], hm.ids.dof["vehicle"]
     dp, tq_in = 0.0, 0.0
     kv = p.drive.speed_gain_nm_s_rad
+    droop = p.drive.integral_gain_nm_rad == 0.0
     # clutch torques for the range- and direction-gear losses: the engaged ones carry the load
     tq_cl = [0.0] * len(CLUTCHES)
     if init.range:
@@ -141,7 +149,7 @@ def _steady_state(hm: HmtModel, data: mujoco.MjData, hsu: HsuCoupling, init: Ini
     if init.direction:
         tq_cl[4 if init.direction == 1 else 5] = tq_load
     for _ in range(5):
-        w_in = w_in_target - tq_in / kv
+        w_in = w_in_target - tq_in / kv if droop else w_in_target
         slip = p.hsu.leakage_m3_s_pa * dp / p.hsu.disp_motor_m3_rad
         sp = shaft_speeds(p, w_in, istroke, init.range, init.direction, slip)
         data.qvel[:] = speeds_to_qvel(hm, sp)
@@ -168,7 +176,9 @@ def _steady_state(hm: HmtModel, data: mujoco.MjData, hsu: HsuCoupling, init: Ini
         losses.locate_rows()
         losses.write(float(dp), istroke, p_line_pa, tq_cl, data.qvel.tolist())
     hsu.set_pressure(data, float(dp))
-    data.ctrl[hm.ids.drive] = w_in_target
+    integ = 0.0 if droop else float(tq_in) / kv
+    data.ctrl[hm.ids.drive] = w_in_target + integ
+    return integ
 
 
 class Plant:
@@ -366,8 +376,8 @@ def simulate(
         p.supply.relief_gain_m3_s_pa)
     hyd.set_engaged(initial.engaged())
     losses = MechanicalLosses(hm, data)
-    _steady_state(hm, data, hsu, initial, swash.x, float(w_in_set[0]), float(load_set[0]),
-                  hyd.cap, losses, hyd.p_line)
+    integ = _steady_state(hm, data, hsu, initial, swash.x, float(w_in_set[0]),
+                          float(load_set[0]), hyd.cap, losses, hyd.p_line)
 
     bank = FastClutches(m, data, CLUTCHES)
     bank.write(hyd.cap)
@@ -416,6 +426,7 @@ def simulate(
     bank_write, ctl_step = bank.write, controller.step
     l_set, v_set = load_set.tolist(), v_target.tolist()
     w_next, l_next = w_in_set[1:].tolist(), load_set[1:].tolist()
+    w_in_set_i = float(w_in_set[0])
     cmd_rows = rec.cmd_rows
     qv, qv_rec, nv = memoryview(qvel), rec.qvel_flat, m.nv
     pack_per, per_bytes, per_size = rec.per_row.pack_into, rec.per_bytes, rec.per_row.size
@@ -424,6 +435,10 @@ def simulate(
     loss_write, loss_f = losses.write, losses.f
     p_cl = hyd.p
     half_dt = 0.5 * dt
+    # the speed loop's integral, as an offset of the velocity actuator's set point (rad/s):
+    # k_v·(w_set + integ − w) = k_v·(w_set − w) + k_i·∫(w_set − w) dt; clamped at the torque limit
+    ki_dt = p.drive.integral_gain_nm_rad / p.drive.speed_gain_nm_s_rad * plant_dt
+    integ_max = p.drive.torque_limit_nm / p.drive.speed_gain_nm_s_rad
     # the garbage collector is paused by simulate(): the command rows only grow; a collection
     # pass would walk them all
     for i in range(n):
@@ -472,7 +487,12 @@ def simulate(
         bank_write(cap)
         loss_write(p_hsu, hsu.stroke, hyd.p_line, tq_cl, qv)
         pack_fl(fl_bytes, i * fl_size, *loss_f)
-        ctrl[act_drive] = w_next[i]
+        if ki_dt:
+            integ += ki_dt * (w_in_set_i - w_in)
+            integ = integ_max if integ > integ_max else (-integ_max if integ < -integ_max
+                                                        else integ)
+        w_in_set_i = w_next[i]
+        ctrl[act_drive] = w_in_set_i + integ
         ctrl[act_dyno] = l_next[i]
         mstep(m, data, n_sub)
         tq_cl = bank_read()  # the clutch torques of the step just taken

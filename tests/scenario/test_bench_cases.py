@@ -107,12 +107,7 @@ def test_diagnosis_of_the_independent_cases(diagnosed, case: str):
     assert swash.screen["inert"] and not swash.fitted, swash.message
 
 
-EXTRA = {"shaft_compliance": (
-    "not met: after driveline_compliance, open_clutch_drag passes the rule too (held-out "
-    "gain 13.7 %, ΔBIC -176, own channels 48 %, selected in 100 % of the resamples): a "
-    "viscous torque in the open packs also damps the output mode, and the independent bench's "
-    "own shaft drag and inertia lumping differ from the model's (on the none case the same "
-    "drag misses the rule only on its own-channel gain, 19.4 % < 20 %). docs/diagnosis.md")}
+EXTRA: dict[str, str] = {}
 """Cases whose whole set the forward selection does not get right yet, and why (strict)."""
 
 
@@ -143,7 +138,10 @@ def test_forward_selection_finds_the_whole_set(diagnosed, case: str):
 @group("none")
 def test_declared_calibration_recovers_the_true_values(diagnosed, bench_cases_dir: Path):
     """issue 11 point 3 on bench-cases/none: μ ±5 %, a_dis ±10 %, C_L ±20 % of the truth
-    (nominal × (1 + d), INDEX.md), each true value inside its 95 % interval, and no finding."""
+    (nominal × (1 + d), INDEX.md), each true value inside its 95 % interval. The bench's losses
+    are the HSU's efficiencies, shaft drags and the charge pump (INDEX.md): it has no mesh
+    losses, so the truth of the declared mesh efficiency is 1, the end of its valid range, and
+    the only finding allowed is the one that says so."""
     d = diagnosed("none")
     dev = deviations(bench_cases_dir / "INDEX.md", "none")
     nominal = Params()
@@ -155,7 +153,10 @@ def test_declared_calibration_recovers_the_true_values(diagnosed, bench_cases_di
         p = fitted[key]
         assert p["value"] == pytest.approx(truth, rel=tol), key
         assert p["ci95"][0] <= truth <= p["ci95"][1], (key, p["ci95"], truth)
-    assert d.findings == ()
+    # truth 1 (no mesh loss); 0.995 is half the nominal 0.99's loss
+    assert fitted["losses.mesh_eta_planetary"]["value"] >= 0.995
+    for f in d.findings:
+        assert "end of its physically valid range" in f and "mesh_eta" in f, d.findings
 
 
 @pytest.mark.slow
@@ -163,9 +164,9 @@ def test_declared_calibration_recovers_the_true_values(diagnosed, bench_cases_di
 def test_residual_of_the_plant_without_effects(diagnosed):
     """issue 11 point 4 on bench-cases/none after the declared calibration: input and output
     torque ≤ 3 N·m RMS, HSU pressure ≤ 2.5 bar, output speed ≤ 1.5 r/min (its sensor noise is
-    1 r/min). Met on subshift-12-100nm; on the other two runs the kiss jolt's last milliseconds
-    keep the torques above 3 N·m (docs/diagnosis.md), so there only the pressure and speed
-    targets are asserted."""
+    1 r/min). Met on every run and channel but the output torque of subshift-12-nodelay (3.79
+    N·m: the kiss ramp and the ~16 Hz mode after lock-up, docs/diagnosis.md), which is asserted
+    to improve only."""
     d = diagnosed("none")
     limits = {"tq_in_nm": 3.0, "tq_out_nm": 3.0, "p_hsu_pa": 2.5 * BAR_TO_PA,
               "w_out_rad_s": 1.5 * RPM_TO_RAD_S}
@@ -173,7 +174,7 @@ def test_residual_of_the_plant_without_effects(diagnosed):
         after = {e.channel: e.rms for e in d.after[k]}
         before = {e.channel: e.rms for e in d.before[k]}
         for ch, lim in limits.items():
-            if name.endswith("100nm") or ch in ("p_hsu_pa", "w_out_rad_s"):
+            if not (name.endswith("nodelay") and ch == "tq_out_nm"):
                 assert after[ch] <= lim, (name, ch, after[ch])
         # the torques, the channels the losses and the clutch act on, improve on every run
         for ch in ("tq_in_nm", "tq_out_nm"):

@@ -119,6 +119,26 @@ def test_findings_of_a_clean_fit_are_empty():
         "(0.05, bounds [0.05, 0.2])"]
 
 
+def test_a_parameter_at_its_physical_limit_is_a_finding_that_says_so():
+    # a mesh efficiency's valid range ends at 1 (LossParams metadata): free_parameter marks
+    # that bound as the physical limit, and a fit ending there says it sits at the end of its
+    # valid range (a plant without mesh losses has η = 1), not that the physics cannot fit
+    from hmt_mj.params import Params
+
+    fp = cal.free_parameter(Params(), "losses.mesh_eta_range")
+    assert (fp.lo, fp.hi, fp.hi_limit) == (0.9, 1.0, True)
+    assert not cal.free_parameter(Params(), "clutch.mu").hi_limit  # 0.5-2x: a plausibility bound
+    rows = [{"parameter": fp.key, "value": 1.0, "unit": "1", "lo": fp.lo, "hi": fp.hi,
+             "lo_limit": fp.lo_limit, "hi_limit": fp.hi_limit, "stderr": 0.002,
+             "ci95_lo": 0.996, "ci95_hi": 1.004}]
+    assert cal.findings(rows) == [
+        "losses.mesh_eta_range sits at the upper end of its physically valid range (1, range "
+        "[0.9, 1]): these runs put it there, or would put it beyond"]
+    d = {"keys": [fp.key], "x": [1.0], "units": ["1"], "bounds": [[0.9, 1.0]],
+         "limits": [[True, True]], "stderr": [0.002], "ci95": [[0.996, 1.004]]}
+    assert baseline_findings(d) == cal.findings(rows)
+
+
 def test_diagnosis_baseline_findings_from_the_fit_record():
     d = {"keys": ["hsu.leakage_m3_s_pa"], "x": [1.5e-12], "units": ["m³/(s·Pa)"],
          "bounds": [[1.5e-12, 6e-12]], "stderr": [1e-13], "ci95": [[1.3e-12, 1.7e-12]]}
