@@ -391,8 +391,8 @@ class DriveParams(ParamsBase):
         lo=0.0, lo_open=True)
     integral_gain_nm_rad: float = sourced(
         1000.0, "assumed: integral gain of the speed loop (PI: no droop at steady state; 0 makes "
-        "it proportional only); with the rotor and the HMT input, about 7 Hz, damping ratio "
-        "about 1", "N·m/rad", lo=0.0)
+        "it proportional only); with the rotor and the HMT input about 7 Hz at a damping ratio "
+        "about 1 (docs/diagnosis.md, the replay's drive)", "N·m/rad", lo=0.0)
     torque_limit_nm: float = sourced(1500.0, "assumed: traction motor peak torque", "N·m",
                                      lo=0.0, lo_open=True)
     rotor_inertia_kgm2: float = sourced(

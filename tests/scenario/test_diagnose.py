@@ -147,7 +147,11 @@ def test_bench_runs_carry_line_sag(bench_dir: Path, tmp_path: Path):
     from hmt_mj.io.measurement import load_run
 
     runs = [load_run(bench_dir / f"subshift-12-{n}.json") for n in ("100nm", "nodelay")]
-    d = diagnose(runs, **FAST)
+    # the whole declared set, as hmt-mj diagnose runs it: with FAST's four clutch and leakage
+    # parameters the losses' split is missing, open_clutch_drag stands in for it and its drag
+    # in the open packs keeps the nodelay run's torque hole off zero (minimum torque ratio
+    # model − measured +0.064, tolerance ±0.05)
+    d = diagnose(runs)
     # issue 6 / shared/bench/INDEX.md: the bench runs carry the line-pressure sag
     assert d.accepted[:1] == ("line_sag",), d.summary
     # issue 12 point 4: the report states which effects the bench carries and with what
