@@ -69,8 +69,8 @@ NOT_YET = {"hsu_leak_growth": (
     "not met: at the sub-shifts' constant stroke the leakage growth (C_L x 1.35 at 87 bar) "
     "shows in the output speed (1.6 -> 1.0 r/min RMS on the 300 N·m run with the effect at "
     "its true value) and in the slip the on-coming pack meets at the kiss; the kiss jolt's "
-    "residual outweighs both, and the full fit of hsu_leakage_pressure gains 2.3 % held out "
-    "(rule: 5 %). docs/diagnosis.md")}
+    "residual outweighs both, and hsu_leakage_pressure does not pass the rule (2026-12-21: "
+    "no candidate does). docs/diagnosis.md")}
 """Cases the diagnosis does not get right yet, and why (strict: a pass is reported)."""
 
 
