@@ -400,6 +400,11 @@ class DriveParams(ParamsBase):
         "(MEASUREMENT_FORMAT.md: the sensor sits on the input shaft between the rotor and the "
         "HMT); lumped with InertiaParams.input_kgm2 into the input joint", "kg·m²", lo=0.0)
 
+    @property
+    def droops(self) -> bool:
+        """Whether the loop is proportional only (no integral): its speed droops by T/k_v."""
+        return self.integral_gain_nm_rad == 0.0
+
 
 @dataclass(frozen=True, kw_only=True)
 class VehicleParams(ParamsBase):

@@ -1384,11 +1384,13 @@ def _parameters(d: Mapping[str, Any]) -> list[dict[str, Any]]:
 
 def _findings_of(parameters: Sequence[Mapping[str, Any]]) -> list[str]:
     """:func:`hmt_mj.diagnosis.calibrate.findings` of :attr:`Candidate.parameters` entries."""
-    return findings([{"parameter": q["key"], "value": q["value"], "unit": q["unit"],
-                      "lo": q["bounds"][0], "hi": q["bounds"][1],
-                      "lo_limit": q.get("limits", (False, False))[0],
-                      "hi_limit": q.get("limits", (False, False))[1], "stderr": q["stderr"],
-                      "ci95_lo": q["ci95"][0], "ci95_hi": q["ci95"][1]} for q in parameters])
+    rows = []
+    for q in parameters:
+        (lo, hi), (lo_limit, hi_limit) = q["bounds"], q.get("limits", (False, False))
+        rows.append({"parameter": q["key"], "value": q["value"], "unit": q["unit"], "lo": lo,
+                     "hi": hi, "lo_limit": lo_limit, "hi_limit": hi_limit,
+                     "stderr": q["stderr"], "ci95_lo": q["ci95"][0], "ci95_hi": q["ci95"][1]})
+    return findings(rows)
 
 
 def baseline_findings(d: Mapping[str, Any]) -> list[str]:

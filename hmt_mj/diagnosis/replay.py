@@ -350,7 +350,7 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
     n = round(duration / plant_dt) + 1 + n_pre
     t0_sim = t0 - n_pre * plant_dt
     grid = t0_sim + np.arange(n) * plant_dt  # np.interp holds the first sample before t0
-    if p.drive.integral_gain_nm_rad > 0.0:  # PI: the set point only (module docstring)
+    if not p.drive.droops:  # PI: the set point only (module docstring)
         w_set = smooth_speed(np.asarray(run["w_in_rad_s"]), run.sample_rate_hz,
                              SET_POINT_CUTOFF_HZ)
     else:

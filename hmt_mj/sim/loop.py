@@ -141,7 +141,7 @@ def _steady_state(hm: HmtModel, data: mujoco.MjData, hsu: HsuCoupling, init: Ini
     d_in, d_out = hm.ids.dof["input"], hm.ids.dof["vehicle"]
     dp, tq_in = 0.0, 0.0
     kv = p.drive.speed_gain_nm_s_rad
-    droop = p.drive.integral_gain_nm_rad == 0.0
+    droop = p.drive.droops
     # clutch torques for the range- and direction-gear losses: the engaged ones carry the load
     tq_cl = [0.0] * len(CLUTCHES)
     if init.range:

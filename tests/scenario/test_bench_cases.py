@@ -181,9 +181,11 @@ def test_residual_of_the_plant_without_effects(diagnosed):
             assert after[ch] < before[ch], (name, ch)
 
 
-def _shift_agreements(diagnosed, bench_cases_dir: Path) -> list:
+@pytest.fixture(scope="module")
+def none_shifts(diagnosed, bench_cases_dir: Path) -> list:
     """(run name, ShiftAgreement) of every shift of the calibrated model of bench-cases/none:
-    the three sub-shifts it was fitted to and the launch's 1→2 and 2→3, which it was not."""
+    the three sub-shifts it was fitted to and the launch's 1→2 and 2→3, which it was not
+    (the launch replayed once for the two tests below, which share the "none" group)."""
     d = diagnosed("none")
     assert d.accepted == ()
     p = d.params_after
@@ -200,12 +202,12 @@ def _launch_2_3(name: str, label: str) -> bool:
 
 @pytest.mark.slow
 @group("none")
-def test_shift_quality_of_the_calibrated_model(diagnosed, bench_cases_dir: Path):
+def test_shift_quality_of_the_calibrated_model(none_shifts):
     """issue 14 point 5: the model a TCU is tuned on (the declared calibration of the three
     sub-shift runs of bench-cases/none, nothing accepted) reproduces the measured shifts within
     TOLERANCES: minimum torque ratio ±0.05, duration ±10 ms, peak-to-peak ±15 %. Asserted here
     for the three sub-shifts and the launch's 1→2; its 2→3 in the test below."""
-    for name, a in _shift_agreements(diagnosed, bench_cases_dir):
+    for name, a in none_shifts:
         if not _launch_2_3(name, a.label):
             assert a.ok, (name, a.label, a.failures)
 
@@ -217,8 +219,8 @@ def test_shift_quality_of_the_calibrated_model(diagnosed, bench_cases_dir: Path)
     "larger in the model than on the bench (tolerance ±15 %; it was +12 % with the former "
     "proportional drive, and the integral gain trades it: 500 N·m/rad gives +12.6 % but moves "
     "the leakage coefficient's interval off its true value). docs/diagnosis.md"))
-def test_shift_quality_of_the_launch_2_3(diagnosed, bench_cases_dir: Path):
+def test_shift_quality_of_the_launch_2_3(none_shifts):
     """issue 14 point 5 for the launch's 2→3, which the calibration was not fitted to."""
-    for name, a in _shift_agreements(diagnosed, bench_cases_dir):
+    for name, a in none_shifts:
         if _launch_2_3(name, a.label):
             assert a.ok, (name, a.label, a.failures)
