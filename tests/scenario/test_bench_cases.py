@@ -66,11 +66,12 @@ def diagnosed(bench_cases_dir: Path):
 
 
 NOT_YET = {"hsu_leak_growth": (
-    "not met: at the sub-shifts' constant stroke the leakage growth (C_L x 1.35 at 87 bar) "
-    "shows in the output speed (1.6 -> 1.0 r/min RMS on the 300 N·m run with the effect at "
-    "its true value) and in the slip the on-coming pack meets at the kiss; the kiss jolt's "
-    "residual outweighs both, and hsu_leakage_pressure does not pass the rule (2026-12-21: "
-    "no candidate does). docs/diagnosis.md")}
+    "not met: these runs record no HSU motor speed, so the growth (C_L x 1.12 / 1.34 at 30 / "
+    "86 bar) shows only at each shift's kiss and lock-up. On our own model as the plant the "
+    "same runs name it (test_diagnose.py::test_leak_growth_of_the_bench_strength); here "
+    "hsu_leakage_pressure's compensated screen loses 15 % and its full fit gains at most 4 %: "
+    "the bench's lock-up reads the leakage otherwise than the model's (2026-12-21). "
+    "docs/diagnosis.md")}
 """Cases the diagnosis does not get right yet, and why (strict: a pass is reported)."""
 
 

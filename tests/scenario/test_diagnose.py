@@ -10,6 +10,7 @@ on that the nominal model lacks, a few per-cent deviations of declared parameter
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tomllib
@@ -92,6 +93,57 @@ def test_undeclared_effect_is_found(effect: str):
     before = {e.channel: e.rms for e in d.before[0]}[ch]
     after = {e.channel: e.rms for e in d.after[0]}[ch]
     assert after <= 0.5 * before, f"{ch}: {before:.4g} -> {after:.4g}"
+
+
+BENCH_LEAK_GROWTH = {"p_ref_pa": 150.0e5 / 0.6}
+"""``shared/bench-cases/INDEX.md``'s ``hsu_leak_growth``: C_L·(1 + k·|ΔP|/P_ref) with k = 0.6 and
+P_ref = 150 bar, i.e. this effect's ``p_ref`` = P_ref/k = 250 bar (exponent 1), 2.5 times
+weaker than :data:`TRUTH`'s."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("motor_speed", [True, False], ids=["with-w_motor", "without-w_motor"])
+def test_leak_growth_of_the_bench_strength(motor_speed: bool):
+    """The bench case's leakage growth, on our own model as the plant, from sub-shifts at 100
+    and 300 N·m: found if the HSU motor's speed is measured; without it, fitted and named
+    first, with the true p_ref.
+
+    Without ``w_motor_rpm`` (the bench cases do not record it; MEASUREMENT_FORMAT.md makes it
+    optional) the growth shows only at each shift's kiss and lock-up: the on-coming pack's
+    slip, set by the leakage on both sides of the HSU pressure swap. A baseline without the
+    effect raises its constant coefficient to the runs' leakage; the diagnosis starts the
+    effect from the coefficient that leaks as much at the runs' RMS pressure
+    (``HsuLeakagePressure.compensated``): from the baseline's optimum it counted the leakage
+    twice and its screen lost 0.5 % instead of gaining 19 %. Measured (2026-12-21): held-out
+    gain 45 %, ΔBIC −1513, p_ref 257 bar; not accepted, because its evidence is one 0.1 s block
+    per run (the lock-up) and 75 % of the time-block resamples select it, against the 80 % the
+    rule asks. ``bench-cases/hsu_leak_growth`` is not diagnosed for another reason: there the
+    effect gains at most 4 % (test_bench_cases.py, docs/diagnosis.md).
+    """
+    runs = [synthetic.subshift_run("hsu_leakage_pressure", BENCH_LEAK_GROWTH, load_nm=load,
+                                   seed=k, t_end_s=2.6, name=f"leak-growth-{load:.0f}nm")
+            for k, load in enumerate((100.0, 300.0))]
+    if not motor_speed:
+        runs = [dataclasses.replace(r, channels={c: v for c, v in r.channels.items()
+                                                 if c != "w_motor_rad_s"}) for r in runs]
+    d = diagnose(runs)
+    # PHYSICS.md §5 item 4: the growth, fitted, recovers the bench's p_ref within 10 %
+    # (measured: 259 / 257 bar for 250; the interval, ±2.5 %, does not carry the deviations of
+    # the declared parameters)
+    best = d.ranking[0]
+    assert best.name == "hsu_leakage_pressure", d.summary
+    p_ref = next(q for q in best.parameters if q["key"].endswith(".p_ref_pa"))
+    assert p_ref["value"] == pytest.approx(BENCH_LEAK_GROWTH["p_ref_pa"], rel=0.10), p_ref
+    if motor_speed:
+        # the motor-speed residual −ΔC_L·ΔP/D_m is everywhere in the runs: accepted
+        assert d.accepted == ("hsu_leakage_pressure",), d.summary
+    else:
+        # the baseline's constant coefficient absorbs the growth: at least the factor
+        # 1 + |ΔP|/p_ref of the runs' lowest HSU pressure (30 bar at 100 N·m: 1.12) over the
+        # rig's C_L0
+        cl0 = Params().hsu.leakage_m3_s_pa * synthetic.DEVIATIONS["hsu"]["leakage_m3_s_pa"]
+        cl = next(q for q in d.baseline.parameters if q["key"] == "hsu.leakage_m3_s_pa")
+        assert cl["value"] > (1.0 + 30.0e5 / BENCH_LEAK_GROWTH["p_ref_pa"]) * cl0, cl
 
 
 @pytest.mark.slow

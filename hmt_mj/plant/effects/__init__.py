@@ -52,6 +52,20 @@ class Effect:
     outputs: ClassVar[tuple[str, ...]] = ()
     """The measured channels (SI names) this effect changes most, for the diagnosis."""
 
+    @classmethod
+    def compensated(cls, params: Any, runs: Any) -> dict[str, float]:
+        """Declared values that make up for switching this effect on, at ``runs``' operating point.
+
+        With them and the effect at its values in ``params``, the model is what ``params``
+        without the effect was at that operating point.
+
+        A calibration without the effect may have moved a declared parameter to stand in for
+        it (a constant leakage coefficient raised to the leakage of the runs' pressures); the
+        effect added on top of that counts twice, a start the diagnosis' linearised screen
+        does not come back from. Keys ``section.field``; empty: no such parameter.
+        """
+        return {}
+
     def __init__(self, params: Any) -> None:
         self.p = params
 

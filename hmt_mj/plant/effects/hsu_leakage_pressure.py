@@ -41,7 +41,10 @@ Python at dt=1e-3 s, 0.52 µs at 5e-4 s (the HSU pressure, a power and one dampi
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
+
+import numpy as np
 
 from hmt_mj.params import HsuLeakagePressureParams
 from hmt_mj.plant.effects import Effect, register
@@ -57,6 +60,27 @@ class HsuLeakagePressure(Effect):
     fit_params: ClassVar[tuple[str, ...]] = ("p_ref_pa",)
     """Fitted in a diagnosis: ``p_ref`` alone (with the exponent it is an ill-conditioned pair
     on one run: both set how fast the leakage grows over the ΔP range covered)."""
+
+    @classmethod
+    def compensated(cls, params: Any, runs: Any) -> dict[str, float]:
+        """C_L0 = C_L / (1 + (ΔP_rms/p_ref)^n): the leakage of the runs' RMS HSU pressure kept.
+
+        Without this effect a calibration raises the constant coefficient to the leakage of the
+        runs' pressures (on ``bench-cases/hsu_leak_growth``: 3.72e-12 for a true C_L0 of
+        3.12e-12). ``ΔP_rms`` is the RMS of the measured ``p_hsu_pa`` over every run that has it.
+        """
+        sq, n = 0.0, 0
+        for r in runs:
+            if r.has("p_hsu_pa"):
+                v = np.asarray(r["p_hsu_pa"], dtype=float)
+                sq += float(v @ v)
+                n += v.size
+        cl = params.hsu.leakage_m3_s_pa
+        if n == 0 or cl <= 0.0:
+            return {}
+        own = params.effects.get(cls.name, {})
+        p = cls.Params(**{k: v for k, v in own.items() if k != "enabled"})
+        return {"hsu.leakage_m3_s_pa": cl / p.factor(math.sqrt(sq / n))}
 
     def attach(self, plant: Any) -> None:
         """Keep the nominal damping 1/C_L0 of the leak joint (restored into the model here)."""
