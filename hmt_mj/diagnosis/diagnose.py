@@ -87,7 +87,7 @@ from hmt_mj.errors import InputError, SimulationError
 from hmt_mj.io.measurement import MeasuredRun
 from hmt_mj.params import Params
 from hmt_mj.plant.effects import effect_class, names
-from hmt_mj.units import display_unit
+from hmt_mj.units import display_name, display_unit
 
 __all__ = [
     "DECLARED",
@@ -1328,8 +1328,19 @@ def _select(cands: Sequence[str], base_d: Mapping[str, Any], m_eff: float,
             if inc < RULE["min_inclusion"]:
                 why.append(f"selected in {100 * inc:.0f} % of the time-block resamples < "
                            f"{100 * RULE['min_inclusion']:.0f} %")
+        if why and (miss := _unmeasured(c.name)):
+            why.append(miss)
         ranked.append(dataclasses.replace(c, accepted=i == 0 and not why, reasons=why))
     return ranked, fitted, screens
+
+
+def _unmeasured(name: str) -> str:
+    """A note if the channel effect ``name`` changes most is in none of the runs (else "")."""
+    outs = effect_class(name).outputs
+    if not outs or any(r.has(outs[0]) for r in _CTX["runs"]):
+        return ""
+    return (f"the channel it changes most, {display_name(outs[0])[0]}, is not measured in "
+            "these runs")
 
 
 def _masking(accepted: Sequence[str], full_d: Mapping[str, Any], m_eff: float,

@@ -144,6 +144,9 @@ def test_leak_growth_of_the_bench_strength(motor_speed: bool):
         cl0 = Params().hsu.leakage_m3_s_pa * synthetic.DEVIATIONS["hsu"]["leakage_m3_s_pa"]
         cl = next(q for q in d.baseline.parameters if q["key"] == "hsu.leakage_m3_s_pa")
         assert cl["value"] > (1.0 + 30.0e5 / BENCH_LEAK_GROWTH["p_ref_pa"]) * cl0, cl
+        # the report says which channel would show it
+        assert any("w_motor_rpm, is not measured in these runs" in w for w in best.reasons), \
+            best.reasons
 
 
 @pytest.mark.slow
