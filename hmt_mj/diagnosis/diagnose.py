@@ -483,7 +483,8 @@ def _screen(name: str) -> dict[str, Any]:
         # the first step), if the effect fits better there: the baseline may have moved a
         # declared parameter far to mimic the effect (a leakage coefficient inflated to stand
         # for a leakage that grows with pressure), and adding the effect on top of that is a
-        # start the linearised steps do not come back from (one replay more)
+        # start the linearised steps do not come back from (one replay more); or from the
+        # declared values the effect names to make up for it (Effect.compensated, one more)
         for x_alt in _restarts(name, base):
             u_n = np.array([f.to_u(min(max(x_alt.get(f.key, f.start), f.lo), f.hi))
                             for f in free])

@@ -219,6 +219,29 @@ def test_leakage_grows_with_pressure() -> None:
     assert dw == pytest.approx(pred, rel=0.02)
 
 
+def test_leakage_growth_compensated_start_keeps_the_runs_leakage() -> None:
+    """The diagnosis' start for the growth: C_L0·(1 + ΔP_rms/p_ref) is the baseline's C_L."""
+    from hmt_mj.io.measurement import MeasuredRun, RunDescription
+    from hmt_mj.plant.effects.hsu_leakage_pressure import HsuLeakagePressure
+
+    def run(name: str, dp_bar: np.ndarray | None) -> MeasuredRun:
+        ch = {"time_s": np.arange(4) * 1e-3}
+        if dp_bar is not None:
+            ch["p_hsu_pa"] = dp_bar * BAR_TO_PA
+        desc = RunDescription(experiment=name, sample_rate_hz=1000.0)
+        return MeasuredRun(name=name, description=desc, channels=ch)
+
+    p = on(hsu_leakage_pressure={"p_ref_pa": 250.0e5}).replace(
+        {"hsu": {"leakage_m3_s_pa": 3.7e-12}})
+    runs = [run("a", np.array([-30.0, -30.0, 10.0, 10.0])),
+            run("b", np.array([-90.0, -90.0, 30.0, 30.0])), run("c", None)]
+    dp_rms = math.sqrt((2 * 30.0**2 + 2 * 10.0**2 + 2 * 90.0**2 + 2 * 30.0**2) / 8) * BAR_TO_PA
+    comp = HsuLeakagePressure.compensated(p, runs)
+    # the leakage coefficient at the runs' RMS pressure is the one the baseline fitted
+    assert comp["hsu.leakage_m3_s_pa"] * (1.0 + dp_rms / 250.0e5) == pytest.approx(3.7e-12)
+    assert HsuLeakagePressure.compensated(p, runs[2:]) == {}  # no HSU pressure measured
+
+
 # ---------------------------------------------------------------- 3. driveline_compliance
 
 
