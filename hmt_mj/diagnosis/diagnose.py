@@ -374,8 +374,7 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
             # refit has only that one: the screen of its set in an earlier step)
             starts = [np.array([f.start for f in free])]
             if name is not None:
-                starts += [np.array([min(max(x.get(f.key, f.start), f.lo), f.hi)
-                                     for f in free]) for x in _restarts(name, base)]
+                starts += _restarts(name, base, free)
             if x_screen is not None:
                 starts.append(np.array([x_screen.get(f.key, f.start) for f in free]))
             with obj.parallel():
@@ -433,23 +432,24 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
     return out
 
 
-def _restarts(name: str, base: Params) -> list[dict[str, float]]:
-    """Starts of candidate ``name``'s declared parameters besides the step's baseline optimum.
+def _restarts(name: str, base: Params, free: Sequence[FreeParameter]) -> list[np.ndarray]:
+    """Starts of candidate ``name``'s ``free`` parameters besides their ``start`` values.
 
-    ``base`` is the baseline's model with the effect switched on. The declared parameters at
-    their nominal values (``_CTX["declared"]``'s starts); and, if the effect says which
-    declared values compensate for it (:meth:`hmt_mj.plant.effects.Effect.compensated`),
-    the baseline's optimum with those values: the model the baseline was, at the runs'
-    operating point, now with the effect in it. Each start costs one replay of every run.
+    ``base`` is the baseline's model with the effect switched on; ``free`` starts at the
+    step's baseline optimum. The declared parameters at their nominal values
+    (``_CTX["declared"]``'s starts); and, if the effect says which declared values compensate
+    for it (:meth:`hmt_mj.plant.effects.Effect.compensated`), the baseline's optimum with
+    those values: the model the baseline was, at the runs' operating point, now with the
+    effect in it. The effect's own parameters stay at their starts; every value is kept in
+    its bounds. Each start costs one replay of every run.
     """
     ctx = _CTX
-    out = [{f.key: f.start for f in ctx["declared"]}]
+    alts = [{f.key: f.start for f in ctx["declared"]}]
     comp = effect_class(name).compensated(base, ctx["runs"])
     if comp:
-        x = dict(ctx["x_base"])
-        x.update({k: v for k, v in comp.items() if k in x})
-        out.append(x)
-    return out
+        alts.append({k: v for k, v in comp.items() if k in ctx["x_base"]})
+    return [np.array([min(max(x.get(f.key, f.start), f.lo), f.hi) for f in free])
+            for x in alts]
 
 
 def _screen(name: str) -> dict[str, Any]:
@@ -485,9 +485,8 @@ def _screen(name: str) -> dict[str, Any]:
         # for a leakage that grows with pressure), and adding the effect on top of that is a
         # start the linearised steps do not come back from (one replay more); or from the
         # declared values the effect names to make up for it (Effect.compensated, one more)
-        for x_alt in _restarts(name, base):
-            u_n = np.array([f.to_u(min(max(x_alt.get(f.key, f.start), f.lo), f.hi))
-                            for f in free])
+        for x_alt in _restarts(name, base, free):
+            u_n = np.array([f.to_u(float(v)) for f, v in zip(free, x_alt, strict=True)])
             if not np.allclose(u_n, u0):
                 r_n = obj.residual_u(u_n)
                 if float(r_n @ r_n) < float(r0 @ r0):

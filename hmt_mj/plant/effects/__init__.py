@@ -53,6 +53,11 @@ class Effect:
     """The measured channels (SI names) this effect changes most, for the diagnosis."""
 
     @classmethod
+    def params_from(cls, table: Mapping[str, Any]) -> Any:
+        """The effect's ``Params`` from its ``[effects.NAME]`` table (``enabled`` left out)."""
+        return cls.Params(**{k: v for k, v in table.items() if k != "enabled"})
+
+    @classmethod
     def compensated(cls, params: Any, runs: Any) -> dict[str, float]:
         """Declared values that make up for switching this effect on, at ``runs``' operating point.
 
@@ -123,11 +128,10 @@ def from_params(effects: Mapping[str, Mapping[str, Any]]) -> list[Effect]:
     """The enabled effects of a parameter set, built, in a stable (sorted) order."""
     out: list[Effect] = []
     for name in sorted(effects):
-        vals = dict(effects[name])
-        if not vals.pop("enabled", True):
+        if not effects[name].get("enabled", True):
             continue
         cls = effect_class(name)
-        out.append(cls(cls.Params(**vals)))
+        out.append(cls(cls.params_from(effects[name])))
     return out
 
 

@@ -78,8 +78,7 @@ class HsuLeakagePressure(Effect):
         cl = params.hsu.leakage_m3_s_pa
         if n == 0 or cl <= 0.0:
             return {}
-        own = params.effects.get(cls.name, {})
-        p = cls.Params(**{k: v for k, v in own.items() if k != "enabled"})
+        p = cls.params_from(params.effects.get(cls.name, {}))
         return {"hsu.leakage_m3_s_pa": cl / p.factor(math.sqrt(sq / n))}
 
     def attach(self, plant: Any) -> None:
