@@ -93,6 +93,7 @@ __all__ = [
     "Status",
     "calibrate",
     "can_fork",
+    "evidence",
     "free_parameter",
     "get_value",
     "informative_channels",
@@ -846,6 +847,54 @@ def run_jackknife(jac: np.ndarray, residual: np.ndarray, run: np.ndarray) -> np.
     d = np.array(steps)
     n = runs.size
     return np.sqrt((n - 1) / n * np.sum((d - d.mean(axis=0)) ** 2, axis=0))
+
+
+def evidence(jac: np.ndarray, residual: np.ndarray, x: Sequence[float],
+             names: Sequence[str], groups: Mapping[Any, np.ndarray], *,
+             min_share: float = 0.0) -> list[dict[str, Any]]:
+    """Where each fitted parameter's information comes from, and which way each part pulls it.
+
+    ``jac`` and ``residual`` as for :func:`intervals` (weighted, at the optimum ``x``);
+    ``groups`` maps a label (run, channel, window, ...) to a boolean mask of the residual's
+    elements. For parameter ``i`` and group ``g``:
+
+    * ``share`` = ``‖J_gi‖² / ‖J_i‖²``: the group's part of the parameter's diagonal
+      information (the groups of a partition add up to 1);
+    * ``pull`` = ``−J_giᵀ r_g / ‖J_gi‖²``: the one-parameter Gauss–Newton step the group's
+      samples alone would take from ``x`` (SI), and ``pull_rel`` = ``pull / |x_i|``.
+
+    At the joint optimum the pulls, weighted by their shares, cancel (up to the other
+    parameters' share of the gradient). Large pulls of opposite sign on large shares say that
+    the parameter is fitted to a compromise between samples that disagree: the model lacks
+    something there, and the parameter stands in for it.
+
+    Returns
+    -------
+    list of dict
+        ``parameter``, ``group`` (the label), ``share``, ``pull``, ``pull_rel``; per parameter
+        (in ``names`` order) the groups with ``share >= min_share``, largest share first.
+    """
+    jac = np.asarray(jac, dtype=float)
+    r = np.asarray(residual, dtype=float)
+    if (jac.ndim != 2 or jac.shape[0] != r.size or jac.shape[1] != len(names)
+            or len(names) != len(x)):
+        raise ValueError(f"evidence: jac {jac.shape}, residual {r.shape}, {len(names)} names "
+                         f"and {len(x)} values do not match")
+    out: list[dict[str, Any]] = []
+    for i, name in enumerate(names):
+        col = jac[:, i]
+        total = float(col @ col)
+        rows = []
+        for label, mask in groups.items():
+            cg = col[mask]
+            info = float(cg @ cg)
+            if total <= 0.0 or info <= 0.0 or info / total < min_share:
+                continue
+            pull = -float(cg @ r[mask]) / info
+            rows.append({"parameter": name, "group": label, "share": info / total,
+                         "pull": pull, "pull_rel": pull / abs(x[i]) if x[i] else math.nan})
+        out += sorted(rows, key=lambda d: -d["share"])
+    return out
 
 
 def pattern_search(fun: Callable[[np.ndarray], np.ndarray], u0: np.ndarray, f0: float, *,

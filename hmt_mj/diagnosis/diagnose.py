@@ -69,13 +69,21 @@ from typing import Any
 import numpy as np
 
 from hmt_mj.analysis.orders import SHAFTS, find_order_lines_runs
-from hmt_mj.analysis.residual import ChannelResidual, analyse, decimate, ljung_box
+from hmt_mj.analysis.residual import (
+    WINDOWS,
+    ChannelResidual,
+    analyse,
+    decimate,
+    ljung_box,
+    shift_time,
+)
 from hmt_mj.diagnosis.calibrate import (
     CalibrationResult,
     FreeParameter,
     Objective,
     calibrate,
     can_fork,
+    evidence,
     fd_jacobian,
     findings,
     free_parameter,
@@ -92,6 +100,7 @@ from hmt_mj.units import display_name, display_unit
 __all__ = [
     "DECLARED",
     "DECLARED_DRAG_REL",
+    "EVIDENCE_MIN_SHARE",
     "MAX_EFFECTS",
     "RESAMPLES",
     "RULE",
@@ -102,10 +111,12 @@ __all__ = [
     "Candidate",
     "Diagnosis",
     "Step",
+    "baseline_evidence",
     "candidate_parameters",
     "condition_number",
     "declared_parameter",
     "diagnose",
+    "evidence_groups",
     "fit_channels",
     "inclusion_frequency",
     "residual_lines",
@@ -406,6 +417,7 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
         if name is None:  # the screen linearises around the baseline optimum
             ctx["base_jac_u"] = cal.jac_u()
             ctx["base_cost"] = cal.cost
+            out["evidence"] = baseline_evidence(obj, cal)
         blk = _blocks(obj, ctx["block_s"])
         nb, nch = int(blk.max()) + 1, len(obj.layout.channel)
         fit_blocks = np.bincount(blk * nch + obj.layout.chan, weights=cal.residual ** 2,
@@ -430,6 +442,54 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
         out["message"] = f"{type(exc).__name__}: {exc}"
     out["wall_s"] = time.perf_counter() - t0
     return out
+
+
+EVIDENCE_MIN_SHARE = 0.02
+"""Groups below this share of a parameter's information are left out of its evidence table."""
+
+
+def evidence_groups(obj: Objective) -> dict[tuple[str, str, str], np.ndarray]:
+    """``(run, channel, window)`` -> mask of ``obj``'s residual elements.
+
+    The windows are :data:`hmt_mj.analysis.residual.WINDOWS` on each run's shift command
+    (:func:`hmt_mj.analysis.residual.shift_time`), the samples before the first window counted
+    in it; a run without a shift command is one window, ``"run"``.
+    """
+    lay = obj.layout
+    window = np.empty(lay.t_s.size, dtype=object)
+    for k, run in enumerate(obj.runs):
+        sel = lay.run == k
+        t0 = shift_time(run)
+        if t0 is None:
+            window[sel] = "run"
+            continue
+        dt = lay.t_s[sel] - t0
+        lab = np.full(dt.size, WINDOWS[0][0], dtype=object)
+        for w, a, _ in WINDOWS[1:]:
+            lab[dt >= a] = w
+        window[sel] = lab
+    out = {}
+    for k, run in enumerate(obj.runs):
+        for ci, c in enumerate(lay.channel):
+            for w in dict.fromkeys(window[lay.run == k]):
+                mask = (lay.run == k) & (lay.chan == ci) & (window == w)
+                if mask.any():
+                    out[(run.name, c, str(w))] = mask
+    return out
+
+
+def baseline_evidence(obj: Objective, cal: CalibrationResult) -> list[dict[str, Any]]:
+    """The baseline's :func:`hmt_mj.diagnosis.calibrate.evidence` by run, channel and window.
+
+    One row per declared parameter and group with at least :data:`EVIDENCE_MIN_SHARE` of its
+    information: ``parameter``, ``run``, ``channel``, ``window``, ``share``, ``pull`` (SI),
+    ``pull_rel``. No replay: the fit's Jacobian and residual.
+    """
+    rows = evidence(cal.jac, cal.residual, cal.x, cal.names, evidence_groups(obj),
+                    min_share=EVIDENCE_MIN_SHARE)
+    for r in rows:
+        r["run"], r["channel"], r["window"] = r.pop("group")
+    return rows
 
 
 def _restarts(name: str, base: Params, free: Sequence[FreeParameter]) -> list[np.ndarray]:
@@ -596,6 +656,10 @@ class Candidate:
         candidate that passes the rest of the rule is).
     step : int
         The forward-selection round (0: against the declared-only baseline).
+    evidence : list of dict
+        A baseline's only (:func:`baseline_evidence`): where each declared parameter's
+        information comes from, by run, channel and shift-locked window, and which way each
+        part pulls it. Empty for a candidate.
     """
 
     name: str
@@ -620,6 +684,7 @@ class Candidate:
     cond: float = math.nan
     inclusion: float = math.nan
     step: int = 0
+    evidence: list[dict[str, Any]] = field(default_factory=list, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (per-channel errors included)."""
@@ -630,7 +695,8 @@ class Candidate:
                 "reasons": self.reasons, "ok": self.ok, "message": self.message,
                 "n_sims": self.n_sims, "wall_s": self.wall_s, "fitted": self.fitted,
                 "cond": self.cond, "inclusion": self.inclusion, "step": self.step,
-                "screen": {k: v for k, v in self.screen.items() if k != "x"}}
+                "screen": {k: v for k, v in self.screen.items() if k != "x"},
+                "evidence": [dict(r) for r in self.evidence]}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -826,7 +892,8 @@ def _candidate(d: Mapping[str, Any], name: str, base: Mapping[str, Any] | None,
     return Candidate(name=name, parameters=params, cost=d["cost"], heldout=held, gain_cv=gain,
                      aic=aic, bic=bic, delta_bic=dbic, output_gain=og, outputs=outputs,
                      errors=d["errors"], n_sims=d["n_sims"], wall_s=d["wall_s"],
-                     message=d.get("message", ""), cond=float(d.get("cond", math.nan)))
+                     message=d.get("message", ""), cond=float(d.get("cond", math.nan)),
+                     evidence=list(d.get("evidence", ())))
 
 
 def _rank_key(c: Candidate) -> tuple[int, float, float]:

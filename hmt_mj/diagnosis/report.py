@@ -17,6 +17,7 @@ from typing import Any
 
 import tomli_w
 
+from hmt_mj.analysis.residual import WINDOWS
 from hmt_mj.diagnosis.diagnose import RULE, Diagnosis
 from hmt_mj.io.recording import record_run
 from hmt_mj.params import Params
@@ -75,6 +76,25 @@ def _step_table(d: Diagnosis) -> list[dict[str, Any]]:
                 row[label] = vals.get((r, e.channel), math.nan) * f
             rows.append(row)
     return rows
+
+
+def _evidence_table(rows: Sequence[Mapping[str, Any]], per_parameter: int = 4
+                    ) -> list[dict[str, Any]]:
+    """The ``per_parameter`` largest-share groups of each parameter, for the report."""
+    # evidence_groups counts the samples before the first window in it
+    span = {w: f"{w} ({a:+.1f}…{b:+.1f} s)" for w, a, b in WINDOWS[1:-1]}
+    span[WINDOWS[0][0]] = f"{WINDOWS[0][0]} (< {WINDOWS[0][2]:+.1f} s)"
+    span[WINDOWS[-1][0]] = f"{WINDOWS[-1][0]} (≥ {WINDOWS[-1][1]:+.1f} s)"
+    out: list[dict[str, Any]] = []
+    seen: dict[str, int] = {}
+    for r in rows:
+        n = seen.get(r["parameter"], 0)
+        if n < per_parameter:
+            out.append({"parameter": r["parameter"], "run": r["run"],
+                        "channel": r["channel"], "window": span.get(r["window"], r["window"]),
+                        "share_%": 100 * r["share"], "pull_%": 100 * r["pull_rel"]})
+        seen[r["parameter"]] = n + 1
+    return out
 
 
 def _fmt(v: Any) -> str:
@@ -189,6 +209,14 @@ def write_report(d: Diagnosis, out_dir: str | os.PathLike[str], *,
           "each accepted effect (each step refits every parameter of the step's model), and "
           "the final model (after the masking check).\n",
           _md_table(_step_table(d)),
+          "\n## Where the baseline's declared parameters get their evidence\n",
+          "Per parameter, the run, channel and shift-locked window that carry its information "
+          "(share of ‖J_i‖², largest first, those above 2 %), and the step each would take "
+          "alone (pull, relative to the fitted value). Large pulls of opposite sign on large "
+          "shares: the parameter is a compromise between samples that disagree, and stands in "
+          "for something the model lacks there (docs/diagnosis.md).\n",
+          _md_table(_evidence_table(d.baseline.evidence)) if d.baseline.evidence
+          else "Not available (no fitted declared parameter).\n",
           "\n## Masking check\n",
           ("Not needed (fewer than two effects accepted).\n" if len(d.accepted) + len(d.masked)
            < 2 else _md_table([{"effect": m["name"], "without it": ", ".join(m["without"])

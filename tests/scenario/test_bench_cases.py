@@ -162,6 +162,40 @@ def test_declared_calibration_recovers_the_true_values(diagnosed, bench_cases_di
 
 @pytest.mark.slow
 @group("none")
+def test_evidence_of_the_declared_parameters(diagnosed):
+    """Where the baseline's parameters get their information on bench-cases/none (the
+    diagnosis' evidence table, no replay). A clutch's friction and fill act only while it
+    slips or fills, in the shift (0…0.5 s after the command, the windows 'fill' and 'plateau';
+    these runs lock up 0.24 s after it): μ and the fill time draw at least 90 % of their
+    information there. The HSU's mechanical-hydraulic efficiencies scale its pressure and the
+    input torque per transmitted torque at the operating point (PHYSICS.md eqs (2), (4)): at
+    least half of theirs comes from outside the shift. The groups listed (each ≥ 2 % of its
+    parameter's information) cover at least 80 % of it, and at the optimum the share-weighted
+    pulls of an interior parameter cancel to within 1 % of its value."""
+    d = diagnosed("none")
+    ev = d.baseline.evidence
+    share: dict[str, dict[str, float]] = {}
+    net: dict[str, float] = {}
+    for r in ev:
+        w = "shift" if r["window"] in ("fill", "plateau") else "outside"
+        share.setdefault(r["parameter"], {"shift": 0.0, "outside": 0.0})[w] += r["share"]
+        net[r["parameter"]] = net.get(r["parameter"], 0.0) + r["share"] * r["pull_rel"]
+    assert set(share) == {p["key"] for p in d.baseline.parameters}
+    for key in ("clutch.mu", "clutch.fill_time_s"):
+        assert share[key]["shift"] >= 0.90, (key, share[key])
+    for key in ("losses.hsu_pump_eta_hm", "losses.hsu_motor_eta_hm"):
+        assert share[key]["outside"] >= 0.50, (key, share[key])
+    at_bound = {p["key"] for p in d.baseline.parameters
+                if min(p["value"] - p["bounds"][0], p["bounds"][1] - p["value"])
+                <= 1e-3 * (p["bounds"][1] - p["bounds"][0])}
+    for key, s in share.items():
+        assert s["shift"] + s["outside"] >= 0.80, (key, s)
+        if key not in at_bound:
+            assert abs(net[key]) <= 0.01, (key, net[key])
+
+
+@pytest.mark.slow
+@group("none")
 def test_residual_of_the_plant_without_effects(diagnosed):
     """issue 11 point 4 on bench-cases/none after the declared calibration: input and output
     torque ≤ 3 N·m RMS, HSU pressure ≤ 2.5 bar, output speed ≤ 1.5 r/min (its sensor noise is

@@ -165,6 +165,63 @@ def test_run_jackknife_measures_how_the_runs_disagree():
     assert cal.run_jackknife(jac[:m], residual[:m], run[:m])[0] == 0.0
 
 
+def test_evidence_says_which_samples_pull_a_parameter_which_way():
+    # a model y = x fitted to two groups of samples that say c_1 and c_2 (weights w_1, w_2 on
+    # the residual r = w·(c − x)): the joint optimum is the information-weighted mean, each
+    # group's information share is w_g²·m_g / Σ w²·m, and its one-parameter Gauss-Newton step
+    # from the optimum is c_g − x (its own least-squares value)
+    m1, m2, w1, w2 = 30, 70, 2.0, 1.0
+    c1, c2 = 0.090, 0.105
+    g1 = np.r_[np.ones(m1, bool), np.zeros(m2, bool)]
+    w = np.where(g1, w1, w2)
+    c = np.where(g1, c1, c2)
+    x = float(np.sum(w**2 * c) / np.sum(w**2))
+    jac = -w[:, None]
+    residual = w * (c - x)
+    rows = cal.evidence(jac, residual, [x], ["clutch.mu"], {"one": g1, "two": ~g1})
+    by = {r["group"]: r for r in rows}
+    i1, i2 = w1**2 * m1, w2**2 * m2
+    assert by["one"]["share"] == pytest.approx(i1 / (i1 + i2), rel=1e-12)
+    assert by["two"]["share"] == pytest.approx(i2 / (i1 + i2), rel=1e-12)
+    assert by["one"]["pull"] == pytest.approx(c1 - x, rel=1e-12)
+    assert by["two"]["pull"] == pytest.approx(c2 - x, rel=1e-12)
+    assert by["one"]["pull_rel"] == pytest.approx((c1 - x) / x, rel=1e-12)
+    # at the optimum the share-weighted pulls cancel; the larger share comes first
+    assert sum(r["share"] * r["pull"] for r in rows) == pytest.approx(0.0, abs=1e-15)
+    assert [r["group"] for r in rows] == ["one", "two"]
+    # a group below min_share, and one the parameter does not reach, are left out
+    assert [r["group"] for r in cal.evidence(jac, residual, [x], ["clutch.mu"],
+                                             {"one": g1, "two": ~g1}, min_share=0.5)] == ["one"]
+    none = np.zeros(m1 + m2, bool)
+    assert cal.evidence(jac, residual, [x], ["clutch.mu"], {"empty": none}) == []
+    with pytest.raises(ValueError, match="do not match"):
+        cal.evidence(jac, residual[:-1], [x], ["clutch.mu"], {"one": g1})
+
+
+def test_evidence_groups_partition_the_residual_by_run_channel_and_window(bench_cases_dir):
+    # the groups of a diagnosis' evidence table: every residual element in exactly one group,
+    # each window the shift-locked one of analysis.residual.WINDOWS on the run's shift command
+    from hmt_mj.analysis.residual import WINDOWS, shift_time
+    from hmt_mj.diagnosis.diagnose import declared_parameter, evidence_groups
+    from hmt_mj.io.measurement.readers import load_run
+
+    run = load_run(bench_cases_dir / "none" / "subshift-12-100nm.json")
+    chans = ["tq_out_nm", "p_hsu_pa"]
+    obj = cal.Objective([run], Params(), [declared_parameter(Params(), "clutch.mu")],
+                        channels=chans, sigma={(0, c): 1.0 for c in chans})  # no replay
+    groups = evidence_groups(obj)
+    count = np.sum([m.astype(int) for m in groups.values()], axis=0)
+    assert count.shape == obj.layout.t_s.shape and np.all(count == 1)
+    names = [w for w, _, _ in WINDOWS]
+    assert {k[0] for k in groups} == {run.name} and {k[1] for k in groups} == set(chans)
+    assert {k[2] for k in groups} == set(names)  # the run spans every window
+    t0 = shift_time(run)
+    for (_, _, w), mask in groups.items():
+        a, b = dict((n, (lo, hi)) for n, lo, hi in WINDOWS)[w]
+        dt = obj.layout.t_s[mask] - t0
+        assert dt.max() < b and (w == names[0] or dt.min() >= a)
+
+
 def test_speculative_compass_search_takes_the_same_steps():
     """pattern_search with ``fun_many`` (both directions of a coordinate evaluated together,
     the way a pool replays them) returns the same point and cost as the plain search, within
