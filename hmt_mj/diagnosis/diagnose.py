@@ -111,13 +111,13 @@ __all__ = [
     "Candidate",
     "Diagnosis",
     "Step",
-    "baseline_evidence",
     "candidate_parameters",
     "condition_number",
     "declared_parameter",
     "diagnose",
     "evidence_groups",
     "fit_channels",
+    "fit_evidence",
     "inclusion_frequency",
     "residual_lines",
 ]
@@ -417,7 +417,7 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
         if name is None:  # the screen linearises around the baseline optimum
             ctx["base_jac_u"] = cal.jac_u()
             ctx["base_cost"] = cal.cost
-            out["evidence"] = baseline_evidence(obj, cal)
+        out["evidence"] = fit_evidence(obj, cal)
         blk = _blocks(obj, ctx["block_s"])
         nb, nch = int(blk.max()) + 1, len(obj.layout.channel)
         fit_blocks = np.bincount(blk * nch + obj.layout.chan, weights=cal.residual ** 2,
@@ -478,10 +478,10 @@ def evidence_groups(obj: Objective) -> dict[tuple[str, str, str], np.ndarray]:
     return out
 
 
-def baseline_evidence(obj: Objective, cal: CalibrationResult) -> list[dict[str, Any]]:
-    """The baseline's :func:`hmt_mj.diagnosis.calibrate.evidence` by run, channel and window.
+def fit_evidence(obj: Objective, cal: CalibrationResult) -> list[dict[str, Any]]:
+    """A fit's :func:`hmt_mj.diagnosis.calibrate.evidence` by run, channel and window.
 
-    One row per declared parameter and group with at least :data:`EVIDENCE_MIN_SHARE` of its
+    One row per fitted parameter and group with at least :data:`EVIDENCE_MIN_SHARE` of its
     information: ``parameter``, ``run``, ``channel``, ``window``, ``share``, ``pull`` (SI),
     ``pull_rel``. No replay: the fit's Jacobian and residual.
     """
@@ -657,9 +657,9 @@ class Candidate:
     step : int
         The forward-selection round (0: against the declared-only baseline).
     evidence : list of dict
-        A baseline's only (:func:`baseline_evidence`): where each declared parameter's
-        information comes from, by run, channel and shift-locked window, and which way each
-        part pulls it. Empty for a candidate.
+        Where each fitted parameter's information comes from, by run, channel and shift-locked
+        window, and which way each part pulls it (:func:`fit_evidence`; empty for a candidate
+        the screen kept from the full fit).
     """
 
     name: str

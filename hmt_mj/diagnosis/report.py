@@ -97,6 +97,18 @@ def _evidence_table(rows: Sequence[Mapping[str, Any]], per_parameter: int = 4
     return out
 
 
+def _accepted_evidence(d: Diagnosis) -> list[str]:
+    """The evidence table of each accepted effect's own parameters (report lines)."""
+    out = []
+    for st in d.steps:
+        for c in st.ranking:
+            rows = [r for r in c.evidence if r["parameter"].startswith("effects.")]
+            if c.accepted and rows:
+                out.append(f"\n**{c.name}** (accepted in step {st.index + 1}), its own "
+                           f"parameters:\n\n{_md_table(_evidence_table(rows))}")
+    return out
+
+
 def _fmt(v: Any) -> str:
     if isinstance(v, float):
         if not math.isfinite(v):
@@ -209,14 +221,16 @@ def write_report(d: Diagnosis, out_dir: str | os.PathLike[str], *,
           "each accepted effect (each step refits every parameter of the step's model), and "
           "the final model (after the masking check).\n",
           _md_table(_step_table(d)),
-          "\n## Where the baseline's declared parameters get their evidence\n",
-          "Per parameter, the run, channel and shift-locked window that carry its information "
+          "\n## Where the fitted parameters get their evidence\n",
+          "The baseline's declared parameters, then each accepted effect's own. Per parameter, "
+          "the run, channel and shift-locked window that carry its information "
           "(share of ‖J_i‖², largest first, those above 2 %), and the step each would take "
           "alone (pull, relative to the fitted value). Large pulls of opposite sign on large "
           "shares: the parameter is a compromise between samples that disagree, and stands in "
           "for something the model lacks there (docs/diagnosis.md).\n",
           _md_table(_evidence_table(d.baseline.evidence)) if d.baseline.evidence
           else "Not available (no fitted declared parameter).\n",
+          *_accepted_evidence(d),
           "\n## Masking check\n",
           ("Not needed (fewer than two effects accepted).\n" if len(d.accepted) + len(d.masked)
            < 2 else _md_table([{"effect": m["name"], "without it": ", ".join(m["without"])

@@ -195,6 +195,24 @@ def test_evidence_of_the_declared_parameters(diagnosed):
 
 
 @pytest.mark.slow
+@group("clutch_drag")
+def test_evidence_of_the_accepted_drag(diagnosed):
+    """Where the accepted open_clutch_drag's coefficient gets its information on
+    bench-cases/clutch_drag: in the no-delay sub-shift both range clutches are open between the
+    off-going's dump and the on-coming's kiss, and the output torque is then the open packs'
+    drag alone (PHYSICS.md §5 item 10), so that run's output torque in the shift window is the
+    coefficient's largest evidence group."""
+    d = diagnosed("clutch_drag")
+    acc = [c for st in d.steps for c in st.ranking if c.accepted]
+    assert [c.name for c in acc] == ["open_clutch_drag"], d.summary
+    rows = [r for r in acc[0].evidence if r["parameter"].startswith("effects.open_clutch_drag.")]
+    assert rows, acc[0].evidence
+    top = max(rows, key=lambda r: r["share"])
+    assert (top["run"], top["channel"], top["window"]) == (
+        "subshift-12-nodelay", "tq_out_nm", "fill"), rows
+
+
+@pytest.mark.slow
 @group("none")
 def test_residual_of_the_plant_without_effects(diagnosed):
     """issue 11 point 4 on bench-cases/none after the declared calibration: input and output
