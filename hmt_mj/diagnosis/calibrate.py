@@ -885,10 +885,10 @@ def evidence(jac: np.ndarray, residual: np.ndarray, x: Sequence[float],
         col = jac[:, i]
         total = float(col @ col)
         rows = []
-        for label, mask in groups.items():
+        for label, mask in groups.items() if total > 0.0 else ():
             cg = col[mask]
             info = float(cg @ cg)
-            if total <= 0.0 or info <= 0.0 or info / total < min_share:
+            if info <= 0.0 or info / total < min_share:
                 continue
             pull = -float(cg @ r[mask]) / info
             rows.append({"parameter": name, "group": label, "share": info / total,

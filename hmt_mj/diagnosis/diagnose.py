@@ -116,6 +116,7 @@ __all__ = [
     "declared_parameter",
     "diagnose",
     "evidence_groups",
+    "evidence_window_span",
     "fit_channels",
     "fit_evidence",
     "inclusion_frequency",
@@ -456,26 +457,30 @@ def evidence_groups(obj: Objective) -> dict[tuple[str, str, str], np.ndarray]:
     in it; a run without a shift command is one window, ``"run"``.
     """
     lay = obj.layout
-    window = np.empty(lay.t_s.size, dtype=object)
-    for k, run in enumerate(obj.runs):
-        sel = lay.run == k
-        t0 = shift_time(run)
-        if t0 is None:
-            window[sel] = "run"
-            continue
-        dt = lay.t_s[sel] - t0
-        lab = np.full(dt.size, WINDOWS[0][0], dtype=object)
-        for w, a, _ in WINDOWS[1:]:
-            lab[dt >= a] = w
-        window[sel] = lab
     out = {}
     for k, run in enumerate(obj.runs):
+        in_run = lay.run == k
+        t0 = shift_time(run)
+        window = np.full(lay.t_s.size, "run" if t0 is None else WINDOWS[0][0], dtype=object)
+        if t0 is not None:
+            for w, a, _ in WINDOWS[1:]:  # contiguous, in order: each start ends the one before
+                window[lay.t_s - t0 >= a] = w
         for ci, c in enumerate(lay.channel):
-            for w in dict.fromkeys(window[lay.run == k]):
-                mask = (lay.run == k) & (lay.chan == ci) & (window == w)
-                if mask.any():
-                    out[(run.name, c, str(w))] = mask
+            of_chan = in_run & (lay.chan == ci)
+            for w in dict.fromkeys(window[of_chan]):
+                out[(run.name, c, str(w))] = of_chan & (window == w)
     return out
+
+
+def evidence_window_span(window: str) -> str:
+    """``window`` of :func:`evidence_groups` with its span from the shift command, for reading.
+
+    The first window holds every sample before its end, the last every sample from its start.
+    """
+    spans = {w: f"{w} ({a:+.1f}…{b:+.1f} s)" for w, a, b in WINDOWS[1:-1]}
+    spans[WINDOWS[0][0]] = f"{WINDOWS[0][0]} (< {WINDOWS[0][2]:+.1f} s)"
+    spans[WINDOWS[-1][0]] = f"{WINDOWS[-1][0]} (≥ {WINDOWS[-1][1]:+.1f} s)"
+    return spans.get(window, window)
 
 
 def fit_evidence(obj: Objective, cal: CalibrationResult) -> list[dict[str, Any]]:

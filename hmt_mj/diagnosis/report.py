@@ -17,8 +17,7 @@ from typing import Any
 
 import tomli_w
 
-from hmt_mj.analysis.residual import WINDOWS
-from hmt_mj.diagnosis.diagnose import RULE, Diagnosis
+from hmt_mj.diagnosis.diagnose import RULE, Diagnosis, evidence_window_span
 from hmt_mj.io.recording import record_run
 from hmt_mj.params import Params
 from hmt_mj.units import display_unit
@@ -81,17 +80,13 @@ def _step_table(d: Diagnosis) -> list[dict[str, Any]]:
 def _evidence_table(rows: Sequence[Mapping[str, Any]], per_parameter: int = 4
                     ) -> list[dict[str, Any]]:
     """The ``per_parameter`` largest-share groups of each parameter, for the report."""
-    # evidence_groups counts the samples before the first window in it
-    span = {w: f"{w} ({a:+.1f}…{b:+.1f} s)" for w, a, b in WINDOWS[1:-1]}
-    span[WINDOWS[0][0]] = f"{WINDOWS[0][0]} (< {WINDOWS[0][2]:+.1f} s)"
-    span[WINDOWS[-1][0]] = f"{WINDOWS[-1][0]} (≥ {WINDOWS[-1][1]:+.1f} s)"
     out: list[dict[str, Any]] = []
     seen: dict[str, int] = {}
     for r in rows:
         n = seen.get(r["parameter"], 0)
         if n < per_parameter:
             out.append({"parameter": r["parameter"], "run": r["run"],
-                        "channel": r["channel"], "window": span.get(r["window"], r["window"]),
+                        "channel": r["channel"], "window": evidence_window_span(r["window"]),
                         "share_%": 100 * r["share"], "pull_%": 100 * r["pull_rel"]})
         seen[r["parameter"]] = n + 1
     return out
