@@ -129,7 +129,7 @@ def cmd_diagnose(args: Any) -> int:
 
     d = diagnose(runs, p, workers=args.workers, max_nfev=args.max_nfev,
                  candidates=args.candidates.split(",") if args.candidates else None,
-                 progress=None if args.json else progress)
+                 progress=None if args.json else progress, lockup_timing=args.lockup_timing)
     paths: dict[str, Path] = {}
     if args.out:
         paths = write_report(d, args.out, record=not args.no_record)
@@ -193,4 +193,7 @@ def add_parsers(sub: Any) -> None:
     sp.add_argument("--max-nfev", type=int, default=6, help="solver evaluations per fit")
     sp.add_argument("--candidates", metavar="A,B", help="only these effects")
     sp.add_argument("--no-record", action="store_true", help="no Rerun recording")
+    sp.add_argument("--lockup-timing", action="store_true",
+                    help="fit each clutch lock-up's timing instead of the torque samples at it "
+                         "(docs/diagnosis.md)")
     sp.set_defaults(func=cmd_diagnose)

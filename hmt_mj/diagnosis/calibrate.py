@@ -79,6 +79,7 @@ from typing import Any
 import numpy as np
 from scipy import optimize, stats
 
+from hmt_mj.diagnosis import lockup
 from hmt_mj.diagnosis.replay import OUTPUT_CHANNELS, channel_span, replay, span_floor
 from hmt_mj.errors import InputError, SimulationError
 from hmt_mj.io.measurement import MeasuredRun
@@ -313,13 +314,17 @@ class Objective:
         The replays of every run at the start values, already made (with exactly the
         parameters :meth:`params_at` gives there): kept as that point's evaluation, not
         replayed (nor counted) again.
+    lockup_timing : bool
+        Whether the torques' residual at each clutch lock-up of a run is its timing term
+        (:mod:`hmt_mj.diagnosis.lockup`) instead of the plain one (default: plain).
     """
 
     def __init__(self, runs: Sequence[MeasuredRun], base: Params,
                  free: Sequence[FreeParameter], *, channels: Sequence[str] | None = None,
                  sigma: Mapping[tuple[int, str], float] | None = None,
                  enable: Sequence[str] = (), workers: int = 1,
-                 start_results: Sequence[RunResult] | None = None) -> None:
+                 start_results: Sequence[RunResult] | None = None,
+                 lockup_timing: bool = False) -> None:
         if not runs:
             raise InputError("calibrate: runs: need at least one measured run")
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -336,6 +341,7 @@ class Objective:
             if not chans:
                 raise InputError(f"calibrate: run {r.name!r}: no output channel to fit")
             self.channels.append(chans)
+        self.lockups = [lockup.find_lockups(r) if lockup_timing else () for r in self.runs]
         self.n_sims = 0
         self.trace: list[float] = []
         self.sim_wall_s = 0.0
@@ -424,10 +430,18 @@ class Objective:
         return np.concatenate([self._raw_of_run(j, res) for j, res in enumerate(results)])
 
     def _raw_of_run(self, j: int, result: RunResult) -> np.ndarray:
-        """``measured − model`` of run ``j``'s selected channels, in layout order."""
+        """``measured − model`` of run ``j``'s selected channels, in layout order.
+
+        With ``lockup_timing``, each lock-up's torque samples carry its timing term instead
+        (:mod:`hmt_mj.diagnosis.lockup`).
+        """
         run = self.runs[j]
-        return np.concatenate([np.asarray(run[c]) - np.asarray(result[c])
-                               for c in self.channels[j]])
+        raw = np.concatenate([np.asarray(run[c]) - np.asarray(result[c])
+                              for c in self.channels[j]])
+        if self.lockups[j]:
+            lockup.apply(raw, self.channels[j], self.lockups[j], result,
+                         np.asarray(run.time_s, dtype=float))
+        return raw
 
     def adopt(self, other: Objective) -> None:
         """Take the evaluations of ``other``, the same objective but for its start values.
@@ -984,7 +998,8 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
               search_keys: Sequence[str] | None = None,
               objective: Objective | None = None, workers: int = 1,
               callback: Callable[[str], None] | None = None,
-              jac0: np.ndarray | None = None) -> CalibrationResult:
+              jac0: np.ndarray | None = None,
+              lockup_timing: bool = False) -> CalibrationResult:
     """Fit free parameters to measured runs by bounded least squares on replays.
 
     Parameters
@@ -1030,6 +1045,9 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
         The weighted residual's Jacobian by the normalised coordinates at the start point,
         already known (a fit of the same objective that ended there): the solver's first
         Jacobian, not replayed again. Only with ``search_evals`` 0.
+    lockup_timing : bool
+        Fit each clutch lock-up's timing instead of the torques' samples at it
+        (:mod:`hmt_mj.diagnosis.lockup`; without ``objective`` only).
 
     Returns
     -------
@@ -1046,7 +1064,7 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
     if objective is None:
         fps = tuple(f if isinstance(f, FreeParameter) else free_parameter(p0, f) for f in free)
         objective = Objective(runs_l, p0, fps, channels=channels, sigma=sigma, enable=enable,
-                              workers=workers)
+                              workers=workers, lockup_timing=lockup_timing)
     obj = objective
     # the Jacobians' replays in a pool of obj.workers (an objective without one: in-process)
     parallel = getattr(obj, "parallel", None)

@@ -77,6 +77,7 @@ from hmt_mj.analysis.residual import (
     ljung_box,
     shift_time,
 )
+from hmt_mj.diagnosis import lockup
 from hmt_mj.diagnosis.calibrate import (
     CalibrationResult,
     FreeParameter,
@@ -376,7 +377,8 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
         nominal = (ctx.pop("nominal_results", None)
                    if name is None and effects is None and not ctx["effects"] else None)
         obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
-                        enable=enable, workers=ctx["workers"], start_results=nominal)
+                        enable=enable, workers=ctx["workers"], start_results=nominal,
+                        lockup_timing=ctx["lockup_timing"])
         if name is not None or x_screen is not None:
             # the declared parameters start where the baseline ended, unless their nominal
             # values fit better with the effect in: the baseline's optimum may have moved a
@@ -402,7 +404,8 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
                 n_sims = obj.n_sims
                 kept = obj
                 obj = Objective(ctx["runs"], base, free, channels=ctx["channels"],
-                                sigma=ctx["sigma"], enable=enable, workers=ctx["workers"])
+                                sigma=ctx["sigma"], enable=enable, workers=ctx["workers"],
+                                lockup_timing=ctx["lockup_timing"])
                 obj.n_sims += n_sims  # the start evaluations are counted
                 obj.adopt(kept)  # the same model: its evaluations hold (the new start's too)
         # the compass search: every free parameter, a candidate's own ones first (the declared
@@ -541,7 +544,7 @@ def _screen(name: str) -> dict[str, Any]:
         own = candidate_parameters(name, base)
         free = declared + own
         obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
-                        enable=(name,))
+                        enable=(name,), lockup_timing=ctx["lockup_timing"])
         u0 = np.array([f.to_u(f.start) for f in free])
         r0 = obj.residual_u(u0)
         # or from the step's starting values of the declared parameters (the nominal ones in
@@ -1036,7 +1039,8 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
              declared: Sequence[str] = DECLARED, candidates: Sequence[str] | None = None,
              channels: Sequence[str] | None = None, workers: int = 2, max_nfev: int = 6,
              diff_step: float = 0.02, search_evals: int = 12, block_s: float = 0.1,
-             progress: Callable[[str], None] | None = None) -> Diagnosis:
+             progress: Callable[[str], None] | None = None,
+             lockup_timing: bool = False) -> Diagnosis:
     """Diagnose which effect of the library explains the residual of the runs, if any.
 
     Parameters
@@ -1067,6 +1071,9 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
         Length of the alternating cross-validation time blocks, s.
     progress : callable, optional
         Receives progress lines.
+    lockup_timing : bool
+        Every fit weighs each clutch lock-up by its timing instead of the torques' samples at
+        it (:mod:`hmt_mj.diagnosis.lockup`); the reported errors stay the plain ones.
 
     Returns
     -------
@@ -1095,13 +1102,15 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     declared_fp = [declared_parameter(p0, k) for k in declared]
     # the weights from the nominal replays just made (the declared parameters at their
     # nominal values are p0 itself)
-    probe = Objective(runs_l, p0, declared_fp, channels=chans, start_results=before_res)
+    probe = Objective(runs_l, p0, declared_fp, channels=chans, start_results=before_res,
+                      lockup_timing=lockup_timing)
     sigma = probe.sigma
     probe_sims = probe.n_sims
     say(f"nominal replay done ({len(runs_l)} run(s), channels {', '.join(chans)})")
     _CTX.clear()
     _CTX.update(runs=runs_l, p0=p0, declared0=declared_fp, channels=chans, sigma=sigma,
-                max_nfev=max_nfev, diff_step=diff_step, block_s=block_s, workers=workers,
+                lockup_timing=lockup_timing, max_nfev=max_nfev, diff_step=diff_step,
+                block_s=block_s, workers=workers,
                 values={f.key: f.start for f in declared_fp}, effects=(),
                 nominal_results=before_res)
     _set_model(())
@@ -1225,6 +1234,10 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
     if base_findings:
         summary = (f"Before any ranking: {'; '.join(base_findings)}. The ranking below is built "
                    "on this declared-parameter baseline. " + summary)
+    timing = lockup.timing_lines(runs_l, after_res)
+    if timing:
+        summary += (" Clutch lock-ups (fitted by their timing): " if lockup_timing
+                    else " Clutch lock-ups: ") + "; ".join(timing) + "."
     _CTX.clear()
     return Diagnosis(runs=tuple(r.name for r in runs_l), accepted=tuple(accepted),
                      findings=base_findings, steps=tuple(steps), masked=tuple(masked),

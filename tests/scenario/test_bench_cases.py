@@ -14,9 +14,11 @@ import functools
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hmt_mj.analysis.bench_shifts import shift_agreement
+from hmt_mj.diagnosis import lockup
 from hmt_mj.diagnosis.diagnose import diagnose
 from hmt_mj.diagnosis.replay import replay
 from hmt_mj.io.measurement.readers import load_run
@@ -59,8 +61,9 @@ def diagnosed(bench_cases_dir: Path):
     """``diagnosed(case)``: the diagnosis of the case's three sub-shift runs (cached)."""
 
     @functools.cache
-    def get(case: str):
-        return diagnose([load_run(bench_cases_dir / case / f"{n}.json") for n in RUNS])
+    def get(case: str, lockup_timing: bool = False):
+        return diagnose([load_run(bench_cases_dir / case / f"{n}.json") for n in RUNS],
+                        lockup_timing=lockup_timing)
 
     return get
 
@@ -158,6 +161,44 @@ def test_declared_calibration_recovers_the_true_values(diagnosed, bench_cases_di
     assert fitted["losses.mesh_eta_planetary"]["value"] >= 0.995
     for f in d.findings:
         assert "end of its physically valid range" in f and "mesh_eta" in f, d.findings
+
+
+@pytest.mark.slow
+@group("none")
+def test_lockup_timing_calibration_of_the_plant_without_effects(diagnosed,
+                                                                bench_cases_dir: Path):
+    """``diagnose(..., lockup_timing=True)`` on bench-cases/none (hmt_mj.diagnosis.lockup): the
+    fits weigh each clutch lock-up by its timing instead of the torque samples at it. Point 3's
+    tolerances hold with each truth inside its interval, nothing is accepted, the leakage
+    coefficient lands closer to its truth than the plain fit's (whose optimum is set by which
+    lock-up sample flips, docs/diagnosis.md), and every fitted lock-up is within one sample of
+    the bench's (the interval the samples give it)."""
+    d = diagnosed("none", lockup_timing=True)
+    plain = diagnosed("none")
+    assert d.accepted == ()
+    dev = deviations(bench_cases_dir / "INDEX.md", "none")
+    nominal = Params()
+    errors = {}
+    for fit in (d, plain):
+        fitted = {p["key"]: p for p in fit.baseline.parameters}
+        for key, tol in (("clutch.mu", 0.05), ("clutch.a_dis_s", 0.10),
+                         ("hsu.leakage_m3_s_pa", 0.20)):
+            section, name = key.split(".")
+            truth = getattr(getattr(nominal, section), name) * (1.0 + dev[INDEX_NAMES[key]])
+            p = fitted[key]
+            errors[(fit is d, key)] = abs(p["value"] / truth - 1.0)
+            if fit is d:
+                assert errors[(True, key)] <= tol, (key, p["value"], truth)
+                assert p["ci95"][0] <= truth <= p["ci95"][1], (key, p["ci95"], truth)
+    key = "hsu.leakage_m3_s_pa"
+    assert errors[(True, key)] < errors[(False, key)], errors
+    for run, res in zip(d.measured, d.results_after, strict=True):
+        t = np.asarray(run.time_s)
+        locks = lockup.find_lockups(run)
+        assert len(locks) == 1, run.name  # each sub-shift's CL2
+        t_lock = lockup.model_lock_time(res, locks[0], t)
+        assert t_lock is not None and abs(t_lock - locks[0].t_mid_s) <= locks[0].period_s, (
+            run.name, t_lock, locks[0].t_mid_s)
 
 
 @pytest.mark.slow
