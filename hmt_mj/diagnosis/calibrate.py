@@ -446,14 +446,15 @@ class Objective:
     def adopt(self, other: Objective) -> None:
         """Take the evaluations of ``other``, the same objective but for its start values.
 
-        The same runs, model, free parameters (in the same order) and weights: a residual at a
-        point is the same in both.
+        The same runs, model, free parameters (in the same order), weights and lock-up
+        treatment: a residual at a point is the same in both.
         """
         same_runs = len(other.runs) == len(self.runs) and all(
             a is b for a, b in zip(other.runs, self.runs, strict=True))
         if (not same_runs or other.base is not self.base or other.enable != self.enable
                 or [f.key for f in other.free] != [f.key for f in self.free]
-                or other.sigma != self.sigma or other.channels != self.channels):
+                or other.sigma != self.sigma or other.channels != self.channels
+                or other.lockups != self.lockups):
             raise ValueError("Objective.adopt: not the same objective")
         self._cache.update(other._cache)
         self._results.update(other._results)

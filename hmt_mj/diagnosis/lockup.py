@@ -21,7 +21,8 @@ the sample period: continuous in the parameters, zero when the model locks mid-i
 large as the jump for a timing error of one sample. The next sample's residual is dropped while
 the model has not locked by then (the timing term carries it). The model's lock-up instant comes
 from its own slip: the first sample at which the on-coming clutch's slip is zero, the crossing
-extrapolated linearly from the two slipping samples before it.
+found between it and the sample before by the parabola through the last three slipping samples
+(a line through two would put it late: the slip's decline speeds up as the torque ramps).
 
 A lock-up is recognised in the bench's output torque after each on-coming (0 → 1) range-clutch
 command as the largest one-sample change within :data:`SEARCH_S`, if it stands out: at least
@@ -151,12 +152,27 @@ def model_lock_time(result: RunResult, lock: LockUp, t_s: np.ndarray) -> float |
     """
     s = np.abs(np.asarray(result[f"slip_cl{lock.clutch}_rad_s"], dtype=float))
     reach = 4 * NEIGHBOURS
-    for j in range(max(lock.index - reach, 2), min(lock.index + reach + 1, s.size)):
+    for j in range(max(lock.index - reach, 3), min(lock.index + reach + 1, s.size)):
         if s[j] < LOCKED_SLIP_RAD_S <= s[j - 1]:
-            rate = s[j - 2] - s[j - 1]  # slip lost per sample just before
-            frac = s[j - 1] / rate if rate > 0.0 else 1.0
-            return float(t_s[j - 1] + min(max(frac, 0.0), 1.0) * (t_s[j] - t_s[j - 1]))
+            frac = _zero_after(s[j - 3], s[j - 2], s[j - 1])
+            return float(t_s[j - 1] + frac * (t_s[j] - t_s[j - 1]))
     return None
+
+
+def _zero_after(s3: float, s2: float, s1: float) -> float:
+    """Where the slip reaches zero, in samples after the last slipping one (within [0, 1]).
+
+    ``s3, s2, s1`` are the last three slipping samples. The parabola through them (the slip's
+    decline speeds up as the on-coming torque ramps), else the line through the last two.
+    """
+    a = 0.5 * (s3 - 2.0 * s2 + s1)  # s(x) = s1 + b·x + a·x², x = 0 at s1, −1 at s2, −2 at s3
+    b = a - (s2 - s1)
+    roots = np.roots([a, b, s1]) if abs(a) > 1e-12 else np.array([-s1 / b if b else np.inf])
+    real = [float(r.real) for r in np.atleast_1d(roots) if abs(r.imag) < 1e-12 and r.real > 0]
+    if real:
+        return min(min(real), 1.0)
+    rate = s2 - s1
+    return min(max(s1 / rate, 0.0), 1.0) if rate > 0.0 else 1.0
 
 
 def apply(raw: np.ndarray, channels: list[str], lockups: tuple[LockUp, ...],

@@ -102,3 +102,16 @@ def test_the_objective_uses_the_timing_term_only_when_asked(nodelay):
                       lockup_timing=True)
     assert plain.lockups == [()]
     assert [lk.clutch for lk in timed.lockups[0]] == [2]
+
+
+def test_the_model_lock_up_instant_follows_a_slip_that_declines_faster_and_faster(nodelay):
+    """As the on-coming torque ramps, the slip's decline speeds up towards the lock-up: a
+    parabola through the last three slipping samples finds the instant between two samples
+    exactly where a line through the last two would put it late."""
+    (lock,) = lockup.find_lockups(nodelay)
+    t = np.asarray(nodelay.time_s)
+    t_lock = float(t[lock.index]) + 0.3e-3
+    x = np.clip(t_lock - t, 0.0, None)
+    slip = 100.0 * x - 2.0e4 * x ** 2 * (x < 4e-3)  # falls at (100 − 4e4·x) rad/s², x = t_lock − t
+    res = RunResult({"time_s": t, "slip_cl2_rad_s": np.where(x > 0, slip, 0.0)}, {})
+    assert lockup.model_lock_time(res, lock, t) == pytest.approx(t_lock, abs=1e-9)
