@@ -138,6 +138,19 @@ def test_forward_selection_finds_the_whole_set(diagnosed, case: str):
                                             if m["name"] == want[0])
 
 
+def recovered(d, bench_cases_dir: Path):
+    """(key, tolerance, true value, fitted row) of the declared parameters point 3 names, on
+    bench-cases/none: μ ±5 %, a_dis ±10 %, C_L ±20 %, the truth nominal × (1 + d) (INDEX.md)."""
+    dev = deviations(bench_cases_dir / "INDEX.md", "none")
+    nominal = Params()
+    fitted = {p["key"]: p for p in d.baseline.parameters}
+    for key, tol in (("clutch.mu", 0.05), ("clutch.a_dis_s", 0.10),
+                     ("hsu.leakage_m3_s_pa", 0.20)):
+        section, name = key.split(".")
+        truth = getattr(getattr(nominal, section), name) * (1.0 + dev[INDEX_NAMES[key]])
+        yield key, tol, truth, fitted[key]
+
+
 @pytest.mark.slow
 @group("none")
 def test_declared_calibration_recovers_the_true_values(diagnosed, bench_cases_dir: Path):
@@ -147,14 +160,8 @@ def test_declared_calibration_recovers_the_true_values(diagnosed, bench_cases_di
     losses, so the truth of the declared mesh efficiency is 1, the end of its valid range, and
     the only finding allowed is the one that says so."""
     d = diagnosed("none")
-    dev = deviations(bench_cases_dir / "INDEX.md", "none")
-    nominal = Params()
     fitted = {p["key"]: p for p in d.baseline.parameters}
-    for key, tol in (("clutch.mu", 0.05), ("clutch.a_dis_s", 0.10),
-                     ("hsu.leakage_m3_s_pa", 0.20)):
-        section, name = key.split(".")
-        truth = getattr(getattr(nominal, section), name) * (1.0 + dev[INDEX_NAMES[key]])
-        p = fitted[key]
+    for key, tol, truth, p in recovered(d, bench_cases_dir):
         assert p["value"] == pytest.approx(truth, rel=tol), key
         assert p["ci95"][0] <= truth <= p["ci95"][1], (key, p["ci95"], truth)
     # truth 1 (no mesh loss); 0.995 is half the nominal 0.99's loss
@@ -177,16 +184,9 @@ def test_lockup_timing_calibration_of_the_plant_without_effects(diagnosed,
     d = diagnosed("none", lockup_timing=True)
     plain = diagnosed("none")
     assert d.accepted == ()
-    dev = deviations(bench_cases_dir / "INDEX.md", "none")
-    nominal = Params()
     errors = {}
     for fit in (d, plain):
-        fitted = {p["key"]: p for p in fit.baseline.parameters}
-        for key, tol in (("clutch.mu", 0.05), ("clutch.a_dis_s", 0.10),
-                         ("hsu.leakage_m3_s_pa", 0.20)):
-            section, name = key.split(".")
-            truth = getattr(getattr(nominal, section), name) * (1.0 + dev[INDEX_NAMES[key]])
-            p = fitted[key]
+        for key, tol, truth, p in recovered(fit, bench_cases_dir):
             errors[(fit is d, key)] = abs(p["value"] / truth - 1.0)
             if fit is d:
                 assert errors[(True, key)] <= tol, (key, p["value"], truth)
