@@ -376,9 +376,8 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
         # nominal ones, already made
         nominal = (ctx.pop("nominal_results", None)
                    if name is None and effects is None and not ctx["effects"] else None)
-        obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
-                        enable=enable, workers=ctx["workers"], start_results=nominal,
-                        lockup_timing=ctx["lockup_timing"])
+        obj = _objective(base, free, enable=enable, workers=ctx["workers"],
+                         start_results=nominal)
         if name is not None or x_screen is not None:
             # the declared parameters start where the baseline ended, unless their nominal
             # values fit better with the effect in: the baseline's optimum may have moved a
@@ -403,9 +402,7 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
                         for f, v in zip(free, starts[best], strict=True)]
                 n_sims = obj.n_sims
                 kept = obj
-                obj = Objective(ctx["runs"], base, free, channels=ctx["channels"],
-                                sigma=ctx["sigma"], enable=enable, workers=ctx["workers"],
-                                lockup_timing=ctx["lockup_timing"])
+                obj = _objective(base, free, enable=enable, workers=ctx["workers"])
                 obj.n_sims += n_sims  # the start evaluations are counted
                 obj.adopt(kept)  # the same model: its evaluations hold (the new start's too)
         # the compass search: every free parameter, a candidate's own ones first (the declared
@@ -450,6 +447,16 @@ def _fit_model(name: str | None, x_screen: Mapping[str, float] | None = None,
 
 EVIDENCE_MIN_SHARE = 0.02
 """Groups below this share of a parameter's information are left out of its evidence table."""
+
+
+def _objective(base: Params, free: Sequence[FreeParameter], **kw: Any) -> Objective:
+    """The diagnosis' objective of ``free`` on ``base``, the rest of its arguments from ``kw``.
+
+    The runs, channels, weights and lock-up treatment are the diagnosis in progress' (``_CTX``).
+    """
+    ctx = _CTX
+    return Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
+                     lockup_timing=ctx["lockup_timing"], **kw)
 
 
 def evidence_groups(obj: Objective) -> dict[tuple[str, str, str], np.ndarray]:
@@ -543,8 +550,7 @@ def _screen(name: str) -> dict[str, Any]:
         declared = [dataclasses.replace(f, start=ctx["x_base"][f.key]) for f in ctx["declared"]]
         own = candidate_parameters(name, base)
         free = declared + own
-        obj = Objective(ctx["runs"], base, free, channels=ctx["channels"], sigma=ctx["sigma"],
-                        enable=(name,), lockup_timing=ctx["lockup_timing"])
+        obj = _objective(base, free, enable=(name,))
         u0 = np.array([f.to_u(f.start) for f in free])
         r0 = obj.residual_u(u0)
         # or from the step's starting values of the declared parameters (the nominal ones in

@@ -48,6 +48,7 @@ __all__ = [
     "JUMP_NOISE",
     "LOCKED_SLIP_RAD_S",
     "LockUp",
+    "MODEL_REACH",
     "NEIGHBOURS",
     "SEARCH_S",
     "apply",
@@ -75,6 +76,10 @@ step, not the steepest sample of a ramp or an oscillation."""
 
 NEIGHBOURS = 5
 """Samples on each side of the step compared with it."""
+
+MODEL_REACH = 20
+"""Samples on each side of the bench's lock-up in which the model's is looked for: 20 ms, far
+more than any fit's lock-up moves (< 1 ms on bench-cases/none, docs/diagnosis.md)."""
 
 LOCKED_SLIP_RAD_S = 1e-3
 """A model clutch whose slip is below this is locked, rad/s (a locked pack creeps at < 1e-4 rad/s,
@@ -115,7 +120,8 @@ def _step_at(y: np.ndarray, lo: int, hi: int) -> int | None:
     big = abs(float(d[i]))
     noise = 1.4826 * float(np.median(np.abs(d)))
     near = np.abs(np.concatenate([d[max(i - NEIGHBOURS, 0):i], d[i + 1:i + 1 + NEIGHBOURS]]))
-    if big <= JUMP_NOISE * noise or (near.size and big <= JUMP_NEIGHBOURS * float(near.max())):
+    # (near is never empty: d has at least 2·NEIGHBOURS + 1 changes)
+    if big <= JUMP_NOISE * noise or big <= JUMP_NEIGHBOURS * float(near.max()):
         return None
     return lo + i
 
@@ -148,10 +154,10 @@ def model_lock_time(result: RunResult, lock: LockUp, t_s: np.ndarray) -> float |
     """The model's lock-up instant of ``lock``'s clutch near the bench's, s.
 
     ``result`` is on the run's time base ``t_s`` (a replay). None when the model's clutch does
-    not lock within ``4 × NEIGHBOURS`` samples of the bench's lock-up.
+    not lock within :data:`MODEL_REACH` samples of the bench's lock-up.
     """
     s = np.abs(np.asarray(result[f"slip_cl{lock.clutch}_rad_s"], dtype=float))
-    reach = 4 * NEIGHBOURS
+    reach = MODEL_REACH
     for j in range(max(lock.index - reach, 3), min(lock.index + reach + 1, s.size)):
         if s[j] < LOCKED_SLIP_RAD_S <= s[j - 1]:
             frac = _zero_after(s[j - 3], s[j - 2], s[j - 1])
@@ -204,7 +210,7 @@ def timing_lines(runs: list[MeasuredRun], results: list[RunResult]) -> list[str]
         t = np.asarray(run.time_s, dtype=float)
         for lock in find_lockups(run):
             t_lock = model_lock_time(res, lock, t)
-            off = ("does not lock within 20 samples of it" if t_lock is None
+            off = (f"does not lock within {MODEL_REACH} samples of it" if t_lock is None
                    else f"locks {1e3 * (t_lock - lock.t_mid_s):+.2f} ms from its middle")
             out.append(f"{run.name}: CL{lock.clutch} locks within {lock.t_mid_s:.4f} s ± "
                        f"{0.5e3 * lock.period_s:.1f} ms; the model {off}")
