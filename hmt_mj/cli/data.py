@@ -129,6 +129,7 @@ def cmd_diagnose(args: Any) -> int:
 
     d = diagnose(runs, p, workers=args.workers, max_nfev=args.max_nfev,
                  candidates=args.candidates.split(",") if args.candidates else None,
+                 channels=args.channels.split(",") if args.channels is not None else None,
                  progress=None if args.json else progress, lockup_timing=args.lockup_timing)
     paths: dict[str, Path] = {}
     if args.out:
@@ -192,6 +193,9 @@ def add_parsers(sub: Any) -> None:
     sp.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     sp.add_argument("--max-nfev", type=int, default=6, help="solver evaluations per fit")
     sp.add_argument("--candidates", metavar="A,B", help="only these effects")
+    sp.add_argument("--channels", metavar="A,B",
+                    help="fit and score these output channels, by file column (w_out_rpm) or "
+                         "SI name (default: the informative or misfit ones)")
     sp.add_argument("--no-record", action="store_true", help="no Rerun recording")
     sp.add_argument("--lockup-timing", action="store_true",
                     help="fit each clutch lock-up's timing instead of the torque samples at it "

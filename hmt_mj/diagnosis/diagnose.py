@@ -93,7 +93,7 @@ from hmt_mj.diagnosis.calibrate import (
 )
 from hmt_mj.diagnosis.replay import OUTPUT_CHANNELS, ChannelError, compare, replay, span_floor
 from hmt_mj.errors import InputError, SimulationError
-from hmt_mj.io.measurement import MeasuredRun
+from hmt_mj.io.measurement import MeasuredRun, output_si_name
 from hmt_mj.params import Params
 from hmt_mj.plant.effects import effect_class, names
 from hmt_mj.units import display_name, display_unit
@@ -1061,7 +1061,8 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
         Effect names (default: the whole library, :func:`hmt_mj.plant.effects.names`). Effects
         already enabled in ``params`` are not candidates.
     channels : sequence of str, optional
-        Output channels to fit and score (default: the informative ones of the first run).
+        Output channels to fit and score, by file column (``w_out_rpm``) or SI name; every run
+        must carry each (default: :func:`fit_channels`, the informative or misfit ones).
     workers : int
         Processes for the candidate loop and for the replays of the baseline's Jacobians
         (1: in-process).
@@ -1095,13 +1096,24 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
              if not p0.effects.get(c, {}).get("enabled", False)]
     for c in cands:
         effect_class(c, origin="diagnose: candidates")
+    if channels is not None:
+        asked = {output_si_name(c, "diagnose: channels"): c for c in channels}
+        if not asked:
+            raise InputError("diagnose: channels: empty; name at least one output channel, or "
+                             "leave it out to fit the informative ones")
+        for r in runs_l:
+            missing = [asked[c] for c in OUTPUT_CHANNELS if c in asked and not r.has(c)]
+            if missing:
+                raise InputError(f"diagnose: channels: run {r.name!r} "
+                                 f"({r.data_path or r.json_path or 'in memory'}) has no "
+                                 f"channel {', '.join(missing)}")
     # 1. before
     before_res = [replay(r, p0) for r in runs_l]
     before = [compare(r, res) for r, res in zip(runs_l, before_res, strict=True)]
     if channels is None:
         chans = fit_channels(runs_l, before)
     else:
-        chans = [c for c in channels if all(r.has(c) for r in runs_l)]
+        chans = [c for c in OUTPUT_CHANNELS if c in asked]
     if not chans:
         raise InputError("diagnose: no output channel common to every run to fit")
     resid_before = [analyse(r, res, chans) for r, res in zip(runs_l, before_res, strict=True)]

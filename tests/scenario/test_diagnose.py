@@ -248,3 +248,25 @@ def test_cli_parsers_register():
     assert a.func is cmd_replay and a.json
     a = ap.parse_args(["diagnose", "a.json", "b.json", "--out", "d", "--json"])
     assert a.func is cmd_diagnose and a.run == ["a.json", "b.json"] and a.out == "d"
+    a = ap.parse_args(["diagnose", "a.json", "--channels", "tq_out_nm,w_out_rpm"])
+    assert a.channels == "tq_out_nm,w_out_rpm"
+
+
+@pytest.mark.parametrize("channels, needle", [
+    (["w_in_rpm"], "diagnose: channels: 'w_in_rpm' is an input channel, not a measured output"),
+    (["tq_out_Nm"], "diagnose: channels: 'tq_out_Nm' is not a channel of the measurement format"),
+    ([], "diagnose: channels: empty"),
+    (["tq_out_nm", "w_motor_rpm"], "diagnose: channels: run 'subshift-12-100nm' ("),
+])
+def test_channels_argument_errors(bench_cases_dir: Path, channels: list[str], needle: str):
+    """A channel the user names is fitted or refused before any replay, never dropped in
+    silence: an unknown name, an input, an empty list, or one a run lacks (the bench-case runs
+    record no HSU motor speed) each stop the diagnosis with a message naming the argument."""
+    from hmt_mj.errors import InputError
+    from hmt_mj.io.measurement import load_run
+    run = load_run(bench_cases_dir / "none" / "subshift-12-100nm.json")
+    with pytest.raises(InputError) as e:
+        diagnose([run], channels=channels)
+    assert needle in str(e.value)
+    if channels and channels[-1] == "w_motor_rpm":  # the file, then what it lacks
+        assert f"({run.data_path}) has no channel w_motor_rpm" in str(e.value)

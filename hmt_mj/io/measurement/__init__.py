@@ -43,7 +43,7 @@ References
 
 from __future__ import annotations
 
-from hmt_mj.io.measurement.channels import CHANNELS, ChannelSpec
+from hmt_mj.io.measurement.channels import CHANNELS, ChannelSpec, output_si_name
 from hmt_mj.io.measurement.description import FORMAT_ID, InitialState, Rig, RunDescription
 from hmt_mj.io.measurement.readers import UnknownColumnWarning, load_run
 from hmt_mj.io.measurement.run import FORMS, MeasuredRun
@@ -60,5 +60,6 @@ __all__ = [
     "RunDescription",
     "UnknownColumnWarning",
     "load_run",
+    "output_si_name",
     "save_run",
 ]

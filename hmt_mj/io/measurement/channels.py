@@ -23,6 +23,7 @@ __all__ = [
     "PRESSURE_SENSOR_MARGIN_BAR",
     "VACUUM_GAUGE_BAR",
     "ChannelSpec",
+    "output_si_name",
 ]
 
 Role = Literal["time", "input", "output"]
@@ -247,6 +248,22 @@ _BY_SI: dict[str, ChannelSpec] = {s.si_name: s for s in CHANNELS}
 _BY_QUANTITY: dict[str, ChannelSpec] = {s.quantity: s for s in CHANNELS}
 _QUANTITIES_LONGEST_FIRST: tuple[str, ...] = tuple(sorted(_BY_QUANTITY, key=len, reverse=True))
 _TIME = _BY_COLUMN["time_s"]
+
+
+def output_si_name(name: str, label: str) -> str:
+    """Return the SI name of the measured output ``name``.
+
+    ``name`` is its file column (``w_out_rpm``) or its SI name (``w_out_rad_s``); anything else
+    is refused with a message that starts with ``label``.
+    """
+    spec = _BY_COLUMN.get(name) or _BY_SI.get(name)
+    if spec is not None and spec.role == "output":
+        return spec.si_name
+    what = ("is not a channel of the measurement format" if spec is None
+            else f"is a{'n' if spec.role == 'input' else ''} {spec.role} channel, not a measured "
+                 "output")
+    outs = ", ".join(s.column for s in CHANNELS if s.role == "output")
+    raise InputError(f"{label}: {name!r} {what}; the outputs are {outs} (or their SI names)")
 
 
 def _suffix(spec: ChannelSpec) -> str:
