@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 import warnings
@@ -146,7 +147,9 @@ def cmd_diagnose(args: Any) -> int:
     for st in d.steps:
         if not st.ranking:
             continue
-        print_table([{"rank": i + 1, "effect": c.name, "gain_cv": c.gain_cv,
+        print_table([{"rank": i + 1, "effect": c.name,
+                      "screen": (c.screen or {}).get("gain", math.nan),
+                      "fitted": c.fitted, "gain_cv": c.gain_cv,
                       "delta_bic": c.delta_bic, "own_gain": c.output_gain, "cond": c.cond,
                       "inclusion": c.inclusion, "accepted": c.accepted,
                       "params": ", ".join(f"{q['key'].split('.')[-1]}={q['value']:.4g}"
