@@ -148,7 +148,7 @@ def cmd_diagnose(args: Any) -> int:
         if not st.ranking:
             continue
         print_table([{"rank": i + 1, "effect": c.name,
-                      "screen": (c.screen or {}).get("gain", math.nan),
+                      "screen": c.screen.get("gain", math.nan),
                       "fitted": c.fitted, "gain_cv": c.gain_cv,
                       "delta_bic": c.delta_bic, "own_gain": c.output_gain, "cond": c.cond,
                       "inclusion": c.inclusion, "accepted": c.accepted,

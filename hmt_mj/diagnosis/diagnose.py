@@ -1029,6 +1029,26 @@ def fit_channels(runs: Sequence[MeasuredRun],
     return [c for c in OUTPUT_CHANNELS if c in chosen and all(r.has(c) for r in runs)]
 
 
+def _asked_channels(channels: Sequence[str], runs: Sequence[MeasuredRun]) -> list[str]:
+    """Return the SI names of ``channels`` (file columns or SI names), in output order.
+
+    Refused, naming the argument and the run's file, if one is not a measured output or a run
+    lacks it.
+    """
+    asked = {output_si_name(c, "diagnose: channels"): c for c in channels}
+    if not asked:
+        raise InputError("diagnose: channels: empty; name at least one output channel, or "
+                         "leave it out to fit the informative ones")
+    chans = [c for c in OUTPUT_CHANNELS if c in asked]
+    for r in runs:
+        missing = [asked[c] for c in chans if not r.has(c)]
+        if missing:
+            raise InputError(f"diagnose: channels: run {r.name!r} "
+                             f"({r.data_path or r.json_path or 'in memory'}) has no "
+                             f"channel {', '.join(missing)}")
+    return chans
+
+
 def _shutdown(pool: ProcessPoolExecutor | None) -> None:
     """Shut ``pool`` down (if any); returns None, for ``pool = _shutdown(pool)``."""
     if pool is not None:
@@ -1096,26 +1116,14 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
              if not p0.effects.get(c, {}).get("enabled", False)]
     for c in cands:
         effect_class(c, origin="diagnose: candidates")
-    if channels is not None:
-        asked = {output_si_name(c, "diagnose: channels"): c for c in channels}
-        if not asked:
-            raise InputError("diagnose: channels: empty; name at least one output channel, or "
-                             "leave it out to fit the informative ones")
-        for r in runs_l:
-            missing = [asked[c] for c in OUTPUT_CHANNELS if c in asked and not r.has(c)]
-            if missing:
-                raise InputError(f"diagnose: channels: run {r.name!r} "
-                                 f"({r.data_path or r.json_path or 'in memory'}) has no "
-                                 f"channel {', '.join(missing)}")
+    chans = _asked_channels(channels, runs_l) if channels is not None else None
     # 1. before
     before_res = [replay(r, p0) for r in runs_l]
     before = [compare(r, res) for r, res in zip(runs_l, before_res, strict=True)]
-    if channels is None:
+    if chans is None:
         chans = fit_channels(runs_l, before)
-    else:
-        chans = [c for c in OUTPUT_CHANNELS if c in asked]
-    if not chans:
-        raise InputError("diagnose: no output channel common to every run to fit")
+        if not chans:
+            raise InputError("diagnose: no output channel common to every run to fit")
     resid_before = [analyse(r, res, chans) for r, res in zip(runs_l, before_res, strict=True)]
     declared_fp = [declared_parameter(p0, k) for k in declared]
     # the weights from the nominal replays just made (the declared parameters at their
