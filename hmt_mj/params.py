@@ -132,6 +132,13 @@ class SimParams(ParamsBase):
         "bench-cases/none sub-shift runs moves by at most 0.03 % (the locked-clutch creep it "
         "removes, ~1e-4 rad/s, is a thousandth of the 1 r/min speed sensor's noise) and a "
         "replay is about 12 % faster", "1", lo=0, hi=1000, integer=True)
+    replay_stroke_cutoff_hz: float = sourced(
+        0.0, "chosen: 0, a bench replay feeds the recorded valve command u_stroke through the "
+        "plate's hysteresis and servo (the default); > 0, it imposes the measured istroke, "
+        "zero-phase low-passed at this cutoff, as the HSU stroke (hmt-mj diagnose "
+        "--measured-stroke; hmt_mj.diagnosis.replay.MEASURED_STROKE_CUTOFF_HZ: the open-loop "
+        "plate drifts by up to 1.3e-3 over a run, and the leakage coefficient reads it, "
+        "docs/diagnosis.md)", "Hz", lo=0.0, hi=100.0)
     plant_dt_s: float = sourced(
         1.0e-3, "chosen: update period of the Python-side plant (clutch hydraulics, swash-plate "
         "servo), a whole multiple of dt_s; PHYSICS.md §3.3 proposes 1 ms for the plant", "s",

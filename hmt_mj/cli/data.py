@@ -20,14 +20,14 @@ from hmt_mj.analysis.bench_shifts import TOLERANCES, shift_agreement
 from hmt_mj.analysis.identify import identify_mpi
 from hmt_mj.cli.options import add_json_arg
 from hmt_mj.cli.output import dump_json, print_kv, print_table
-from hmt_mj.diagnosis.diagnose import diagnose
-from hmt_mj.diagnosis.replay import compare, error_rows, replay
+from hmt_mj.diagnosis.diagnose import DECLARED, diagnose
+from hmt_mj.diagnosis.replay import MEASURED_STROKE_CUTOFF_HZ, compare, error_rows, replay
 from hmt_mj.diagnosis.report import write_report
 from hmt_mj.errors import InputError
 from hmt_mj.io import recording as record
 from hmt_mj.io.measurement import MeasuredRun, UnknownColumnWarning, load_run
 from hmt_mj.io.viewer import open_viewer
-from hmt_mj.params import Params, load_params
+from hmt_mj.params import Params, load_params, path_field, with_paths
 from hmt_mj.sim.result import RunResult
 
 
@@ -123,12 +123,24 @@ def cmd_replay(args: Any) -> int:
 def cmd_diagnose(args: Any) -> int:
     """``hmt-mj diagnose RUN [RUN ...]``: rank the library's effects, accept one or none."""
     p = _params_arg(args)
+    if args.measured_stroke is not None:
+        p = with_paths(p, {"sim.replay_stroke_cutoff_hz": args.measured_stroke},
+                       origin="--measured-stroke")
+    declared = tuple(DECLARED)
+    if args.declare:
+        extra = [k.strip() for k in args.declare.split(",")]
+        for k in extra:
+            if not k:
+                raise InputError("--declare: an empty parameter name in "
+                                 f"{args.declare!r}; give dotted keys, A,B")
+            path_field(k, p, where="--declare")  # an unknown key: an InputError naming it
+        declared += tuple(k for k in extra if k not in declared)
     runs = _load(args.run)
 
     def progress(s: str) -> None:
         print(s, file=sys.stderr)
 
-    d = diagnose(runs, p, workers=args.workers, max_nfev=args.max_nfev,
+    d = diagnose(runs, p, declared=declared, workers=args.workers, max_nfev=args.max_nfev,
                  candidates=args.candidates.split(",") if args.candidates else None,
                  channels=args.channels.split(",") if args.channels is not None else None,
                  progress=None if args.json else progress, lockup_timing=args.lockup_timing)
@@ -203,4 +215,13 @@ def add_parsers(sub: Any) -> None:
     sp.add_argument("--lockup-timing", action="store_true",
                     help="fit each clutch lock-up's timing instead of the torque samples at it "
                          "(docs/diagnosis.md)")
+    sp.add_argument("--measured-stroke", type=float, metavar="HZ", nargs="?",
+                    const=MEASURED_STROKE_CUTOFF_HZ,
+                    help="replay on the measured stroke, low-passed at HZ (default "
+                         f"{MEASURED_STROKE_CUTOFF_HZ:g}), instead of the valve command "
+                         "through the plate's hysteresis (sim.replay_stroke_cutoff_hz; "
+                         "docs/diagnosis.md)")
+    sp.add_argument("--declare", metavar="A,B",
+                    help="calibrate these parameters (dotted keys, e.g. inertia.motor_kgm2) "
+                         "with the declared set")
     sp.set_defaults(func=cmd_diagnose)

@@ -101,6 +101,7 @@ from hmt_mj.units import display_name, display_unit
 __all__ = [
     "DECLARED",
     "DECLARED_DRAG_REL",
+    "DECLARED_INERTIA_REL",
     "EVIDENCE_MIN_SHARE",
     "MAX_EFFECTS",
     "RESAMPLES",
@@ -149,13 +150,22 @@ orders of magnitude (``LossParams``), not measurements (the other declared param
 0.5-2×, :func:`hmt_mj.diagnosis.calibrate.free_parameter`)."""
 
 
+DECLARED_INERTIA_REL: tuple[float, float] = (0.25, 4.0)
+"""Bounds of a declared shaft inertia (``inertia.*``, not in :data:`DECLARED`; a user adds one,
+``hmt-mj diagnose --declare inertia.motor_kgm2``) relative to its nominal value: the nominal
+inertias are assumptions, the paper gives none (PHYSICS.md §3.2)."""
+
+
 def declared_parameter(params: Params, key: str) -> FreeParameter:
     """The :class:`FreeParameter` of one declared parameter.
 
-    A viscous drag gets :data:`DECLARED_DRAG_REL`; the others ``free_parameter``'s defaults.
+    A viscous drag gets :data:`DECLARED_DRAG_REL`, a shaft inertia :data:`DECLARED_INERTIA_REL`;
+    the others ``free_parameter``'s defaults.
     """
     if key.startswith("losses.drag_"):
         return free_parameter(params, key, rel=DECLARED_DRAG_REL)
+    if key.startswith("inertia."):
+        return free_parameter(params, key, rel=DECLARED_INERTIA_REL)
     return free_parameter(params, key)
 
 

@@ -18,7 +18,13 @@ to the model from the run's declared initial state:
   dynamometer's load torque set point. Both are linearly interpolated onto the plant grid;
 * ``u_stroke`` (the swash-plate valve command the bench TCU actually sent) and the on/off valve
   commands ``cmd_cl1`` … ``cmd_rev`` are played back by :class:`ReplayTcu` with a zero-order
-  hold at the run's sample times;
+  hold at the run's sample times. With ``sim.replay_stroke_cutoff_hz`` > 0 the plate is the
+  measured one instead: the measured ``istroke``, low-pass filtered at that cutoff
+  (zero-phase 2nd-order Butterworth), is the HSU's stroke
+  (:class:`hmt_mj.plant.swash.PrescribedStroke`), and ``u_stroke`` drives nothing. The
+  open-loop plate drifts from the bench's by up to 1.3e-3 of stroke over a sub-shift run, and
+  the leakage coefficient reads that drift (docs/diagnosis.md); the measured plate removes it,
+  at the price of the plate's own effects (``swash_rate_limit``), which it cannot show;
 * the rig's declared ``vehicle_inertia_kgm2`` and ``line_pressure_bar`` replace the parameter
   set's (:func:`rig_params`).
 
@@ -38,6 +44,7 @@ compared with the measured *outputs* channel by channel (:func:`compare`):
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -85,6 +92,12 @@ SET_POINT_CUTOFF_HZ = 1.0
 loop's set point, Hz: it keeps what the bench's operator or TCU asked for (the bench runs hold
 a constant speed) and leaves out the dips and recoveries that the drive's own loop makes at each
 shift (≈ 60 ms), which the replay's loop must make itself."""
+
+MEASURED_STROKE_CUTOFF_HZ = 2.0
+"""The cut-off a replay on the measured stroke uses unless told otherwise
+(``sim.replay_stroke_cutoff_hz``; ``hmt-mj diagnose --measured-stroke``), Hz: the sub-shift
+runs hold the stroke through the shift, and 2 Hz leaves 1.3e-4 of the stroke sensor's 0.002
+noise (INDEX.md), below the open-loop plate's drift (up to 1.3e-3, docs/diagnosis.md)."""
 
 VALVE_CHANNELS: tuple[str, ...] = tuple(f"cmd_{c.lower()}" for c in CLUTCH_NAMES)
 """Valve command channels in :data:`hmt_mj.interface.CLUTCH_NAMES` order."""
@@ -360,11 +373,22 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
                 p.drive.speed_gain_nm_s_rad)
     w_in = np.interp(grid, t_run, w_set)
     tq_load = np.interp(grid, t_run, run["tq_load_nm"])
+    stroke = None
+    cutoff = p.sim.replay_stroke_cutoff_hz
+    if cutoff > 0.0:  # the measured plate (SimParams.replay_stroke_cutoff_hz)
+        if not run.has("istroke"):
+            raise InputError(f"replay: run {run.name!r}: sim.replay_stroke_cutoff_hz = "
+                             f"{cutoff:g} Hz replays the measured stroke, but the run has no "
+                             "'istroke' channel")
+        s_meas = smooth_speed(np.asarray(run["istroke"], dtype=float), run.sample_rate_hz,
+                              cutoff)
+        stroke = np.clip(np.interp(grid, t_run, s_meas), -1.0, 1.0)
+        init = dataclasses.replace(init, istroke=float(stroke[0]))
     tcu = ReplayTcu(run, period_s=plant_dt, initial_valves=init.engaged(), u0=0.0)
     # The run's time base may not start at 0: the controller sees run time.
     shifted = _Shifted(tcu, t0_sim) if t0_sim != 0.0 else tcu
     r = run_rig(p, shifted, duration_s=(n - 1) * plant_dt, initial=init, w_in_rad_s=w_in,
-                tq_load_nm=tq_load, name=name or f"replay:{run.name}",
+                tq_load_nm=tq_load, istroke=stroke, name=name or f"replay:{run.name}",
                 meta={"replay_of": run.name}, model=hm)
     sig = dict(r.signals)
     sig["time_s"] = np.asarray(r.time_s) + t0_sim

@@ -12,6 +12,7 @@ import functools
 
 import numpy as np
 
+from hmt_mj.errors import InputError
 from hmt_mj.params import SwashParams
 from hmt_mj.physics.hysteresis import MPIModel, mpi_from_params
 from hmt_mj.physics.servo import second_order_zoh
@@ -101,4 +102,49 @@ class SwashPlate:
         x_new = a0 * x + a1 * v + b0 * y
         self.x = x_new
         self.v = a2 * x + a3 * v + b1 * y
+        return x_new
+
+
+class PrescribedStroke:
+    """A swash plate that follows a given stroke trajectory instead of its valve command.
+
+    For replaying the hydromechanical part on a plate whose stroke was measured
+    (:func:`hmt_mj.diagnosis.replay.replay` with ``sim.replay_stroke_cutoff_hz`` > 0): the
+    hysteresis and the servo are bypassed, and the HSU strokes as recorded. The same interface
+    as :class:`SwashPlate` (``x``, ``v``, ``y``, ``u``, ``step``), so that an effect can wrap it.
+
+    Parameters
+    ----------
+    istroke
+        The stroke at every plant period, from the first (index 0, the initial state) on;
+        clipped to [-1, 1]. :meth:`step` number ``i`` returns sample ``i + 1`` (held at the
+        last one).
+    dt_s
+        The plant period, s (for the stroke rate ``v``).
+    """
+
+    __slots__ = ("_s", "_i", "_dt", "x", "v", "y", "u")
+
+    def __init__(self, istroke: np.ndarray, dt_s: float) -> None:
+        s = np.clip(np.asarray(istroke, dtype=float), -1.0, 1.0)
+        if s.ndim != 1 or s.size < 1 or not np.all(np.isfinite(s)):
+            raise InputError("PrescribedStroke: istroke: must be a non-empty 1-D array of "
+                             f"finite strokes, got shape {s.shape}")
+        if not dt_s > 0.0:
+            raise InputError(f"PrescribedStroke: dt_s: must be > 0 s, got {dt_s}")
+        self._s = s.tolist()
+        self._dt = float(dt_s)
+        self._i = 0
+        self.x = self.y = self._s[0]
+        self.v = 0.0
+        self.u = 0.0  # the last valve command handed to step (it drives nothing)
+
+    def step(self, u: float) -> float:
+        """Advance one period (``u`` is recorded, not used); returns the next stroke."""
+        self.u = u
+        i = self._i + 1 if self._i + 1 < len(self._s) else self._i
+        x_new = self._s[i]
+        self.v = (x_new - self.x) / self._dt
+        self._i = i
+        self.x = self.y = x_new
         return x_new

@@ -41,7 +41,7 @@ from hmt_mj.plant.effects import Effect, from_params
 from hmt_mj.plant.hydraulics import ClutchHydraulics
 from hmt_mj.plant.losses import LOSS_NAMES, MechanicalLosses, loss_signals
 from hmt_mj.plant.model import HmtModel, HsuCoupling, speeds_to_qvel
-from hmt_mj.plant.swash import SwashPlate
+from hmt_mj.plant.swash import PrescribedStroke, SwashPlate
 from hmt_mj.sim.result import RunResult
 
 Profile = float | Callable[[np.ndarray], np.ndarray] | np.ndarray
@@ -317,6 +317,7 @@ def simulate(
     w_in_rad_s: Profile,
     tq_load_nm: Profile,
     v_target_kmh: Profile | None = None,
+    istroke: Profile | None = None,
     name: str = "run",
     meta: dict[str, Any] | None = None,
 ) -> RunResult:
@@ -337,6 +338,10 @@ def simulate(
         Bench set points: input speed (traction motor) and load torque (dynamometer).
     v_target_kmh
         Optional target vehicle speed handed to the controller.
+    istroke
+        Optional prescribed HSU stroke (dimensionless): the plate then follows it
+        (:class:`hmt_mj.plant.swash.PrescribedStroke`) and the valve command drives nothing; a
+        replay on the measured stroke. Its first value must be ``initial.istroke``.
     name
         Scenario name, stored in the result's metadata.
     meta
@@ -369,7 +374,15 @@ def simulate(
                 else np.full(n, math.nan))
 
     data = mujoco.MjData(m)
-    swash = SwashPlate(p.swash, plant_dt, initial.istroke, initial.u_stroke)
+    if istroke is None:
+        swash: SwashPlate | PrescribedStroke = SwashPlate(p.swash, plant_dt, initial.istroke,
+                                                          initial.u_stroke)
+    else:
+        s_set = _profile(istroke, t_grid, "istroke")
+        if abs(float(s_set[0]) - initial.istroke) > 1e-9:
+            raise InputError(f"istroke: the prescribed stroke starts at {float(s_set[0]):g}, "
+                             f"not at initial.istroke = {initial.istroke:g}")
+        swash = PrescribedStroke(s_set, plant_dt)
     hsu = HsuCoupling(hm, data, swash.x)
     hyd = ClutchHydraulics(p.clutch, p.supply, len(CLUTCHES), plant_dt)
     hyd.p_line = p.supply.line_pressure_pa + p.supply.pump_disp_m3_rad * float(w_in_set[0]) / (

@@ -31,6 +31,7 @@ def run_rig(
     w_in_rad_s: Profile,
     tq_load_nm: Profile,
     v_target_kmh: Profile | None = None,
+    istroke: Profile | None = None,
     name: str = "run",
     meta: dict[str, Any] | None = None,
     model: HmtModel | None = None,
@@ -43,10 +44,10 @@ def run_rig(
         The rig's parameter set (effects included).
     tcu
         The TCU, or a function that builds it from ``p``.
-    duration_s, initial, w_in_rad_s, tq_load_nm, v_target_kmh, name, meta
+    duration_s, initial, w_in_rad_s, tq_load_nm, v_target_kmh, istroke, name, meta
         As for :func:`hmt_mj.sim.loop.simulate`: simulated time (s), state at t = 0, input
         speed (rad/s) and load torque (N·m) set points, the target vehicle speed (km/h) handed to
-        the TCU, the run's name and extra metadata.
+        the TCU, an optional prescribed stroke, the run's name and extra metadata.
     model
         A model already compiled from ``p`` to reuse (its run-time fields are rewritten by the
         run); default: compile one.
@@ -60,4 +61,5 @@ def run_rig(
     controller = tcu if isinstance(tcu, Controller) else tcu(p)
     return simulate(hm, controller, duration_s=duration_s, initial=initial,
                     w_in_rad_s=w_in_rad_s, tq_load_nm=tq_load_nm, v_target_kmh=v_target_kmh,
+                    istroke=istroke,
                     name=name, meta=meta)

@@ -19,10 +19,10 @@ import pytest
 
 from hmt_mj.analysis.bench_shifts import shift_agreement
 from hmt_mj.diagnosis import lockup
-from hmt_mj.diagnosis.diagnose import diagnose
-from hmt_mj.diagnosis.replay import replay
+from hmt_mj.diagnosis.diagnose import DECLARED, diagnose
+from hmt_mj.diagnosis.replay import MEASURED_STROKE_CUTOFF_HZ, replay
 from hmt_mj.io.measurement.readers import load_run
-from hmt_mj.params import Params
+from hmt_mj.params import Params, with_paths
 from hmt_mj.units import BAR_TO_PA, RPM_TO_RAD_S
 
 RUNS = ("subshift-12-nodelay", "subshift-12-100nm", "subshift-12-300nm")
@@ -61,11 +61,20 @@ def diagnosed(bench_cases_dir: Path):
     """``diagnosed(case)``: the diagnosis of the case's three sub-shift runs (cached)."""
 
     @functools.cache
-    def get(case: str, lockup_timing: bool = False):
-        return diagnose([load_run(bench_cases_dir / case / f"{n}.json") for n in RUNS],
-                        lockup_timing=lockup_timing)
+    def get(case: str, lockup_timing: bool = False, identify: bool = False):
+        runs = [load_run(bench_cases_dir / case / f"{n}.json") for n in RUNS]
+        if identify:
+            return diagnose(runs, IDENTIFY_PARAMS, declared=IDENTIFY_DECLARED,
+                            lockup_timing=True)
+        return diagnose(runs, lockup_timing=lockup_timing)
 
     return get
+
+
+IDENTIFY_PARAMS = with_paths(Params(), {"sim.replay_stroke_cutoff_hz": MEASURED_STROKE_CUTOFF_HZ})
+IDENTIFY_DECLARED = (*DECLARED, "inertia.motor_kgm2")
+"""The identification settings (docs/diagnosis.md, "Identifying the declared parameters"):
+``hmt-mj diagnose --lockup-timing --measured-stroke --declare inertia.motor_kgm2``."""
 
 
 NOT_YET = {"hsu_leak_growth": (
@@ -275,6 +284,32 @@ def test_residual_of_the_plant_without_effects(diagnosed):
         # the torques, the channels the losses and the clutch act on, improve on every run
         for ch in ("tq_in_nm", "tq_out_nm"):
             assert after[ch] < before[ch], (name, ch)
+
+
+@pytest.mark.slow
+@group("none")
+def test_identification_of_the_plant_without_effects(diagnosed, bench_cases_dir: Path):
+    """issue 11 points 3 and 4 together on bench-cases/none, with the identification settings
+    (IDENTIFY_PARAMS, IDENTIFY_DECLARED): the stroke replayed as measured (the open-loop plate's
+    drift no longer reads as leakage), each lock-up fitted by its timing, and the HSU motor's
+    inertia declared (it sets the hydraulic spring's mode that rings after the no-delay
+    lock-up, PHYSICS.md §5 item 8; the bench lumps its inertias its own way, INDEX.md). μ ±5 %,
+    a_dis ±10 %, C_L ±20 % of the truth, each inside its 95 % interval; nothing accepted; and
+    every channel of every run within point 4's bounds (input and output torque 3 N·m, HSU
+    pressure 2.5 bar, output speed 1.5 r/min RMS), the no-delay run's output torque included."""
+    d = diagnosed("none", identify=True)
+    assert d.accepted == ()
+    for key, tol, truth, p in recovered(d, bench_cases_dir):
+        assert p["value"] == pytest.approx(truth, rel=tol), key
+        assert p["ci95"][0] <= truth <= p["ci95"][1], (key, p["ci95"], truth)
+    # the inertia is identified: inside its bounds, with a finite interval (no finding on it)
+    assert not any("inertia.motor_kgm2" in f for f in d.findings), d.findings
+    limits = {"tq_in_nm": 3.0, "tq_out_nm": 3.0, "p_hsu_pa": 2.5 * BAR_TO_PA,
+              "w_out_rad_s": 1.5 * RPM_TO_RAD_S}
+    for k, name in enumerate(d.runs):
+        after = {e.channel: e.rms for e in d.after[k]}
+        for ch, lim in limits.items():
+            assert after[ch] <= lim, (name, ch, after[ch])
 
 
 @pytest.fixture(scope="module")

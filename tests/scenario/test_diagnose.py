@@ -26,7 +26,7 @@ import synthetic  # noqa: E402
 from hmt_mj.analysis.bench_shifts import shift_agreement  # noqa: E402
 from hmt_mj.cli.data import add_parsers, cmd_diagnose, cmd_replay  # noqa: E402
 from hmt_mj.diagnosis.diagnose import diagnose  # noqa: E402
-from hmt_mj.diagnosis.replay import replay  # noqa: E402
+from hmt_mj.diagnosis.replay import MEASURED_STROKE_CUTOFF_HZ, replay  # noqa: E402
 from hmt_mj.diagnosis.report import write_params_toml, write_report  # noqa: E402
 from hmt_mj.params import Params, load_params  # noqa: E402
 from hmt_mj.plant.effects import effect_class, names  # noqa: E402
@@ -250,6 +250,27 @@ def test_cli_parsers_register():
     assert a.func is cmd_diagnose and a.run == ["a.json", "b.json"] and a.out == "d"
     a = ap.parse_args(["diagnose", "a.json", "--channels", "tq_out_nm,w_out_rpm"])
     assert a.channels == "tq_out_nm,w_out_rpm"
+    a = ap.parse_args(["diagnose", "a.json", "--measured-stroke", "5", "--declare",
+                       "inertia.motor_kgm2"])
+    assert a.measured_stroke == 5.0 and a.declare == "inertia.motor_kgm2"
+    a = ap.parse_args(["diagnose", "a.json", "--measured-stroke"])
+    assert a.measured_stroke == MEASURED_STROKE_CUTOFF_HZ
+    assert ap.parse_args(["diagnose", "a.json"]).measured_stroke is None
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--measured-stroke", "-1"], "--measured-stroke: sim.replay_stroke_cutoff_hz: must be >= 0"),
+    (["--declare", "inertia.motr"], "--declare: unknown key of [inertia]: 'motr'"),
+    (["--declare", "inertia.motor_kgm2,"], "--declare: an empty parameter name"),
+])
+def test_cli_diagnose_option_errors(bench_cases_dir: Path, capsys: pytest.CaptureFixture[str],
+                                    args: list[str], needle: str):
+    """The stroke cutoff and the added declared parameters are checked before any replay; the
+    message names the option (exit status 2, hmt-mj's for an HmtError)."""
+    from hmt_mj.cli.main import main
+    run = bench_cases_dir / "none" / "subshift-12-100nm.json"
+    assert main(["diagnose", str(run), "--no-record", *args]) == 2
+    assert needle in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("channels, needle", [

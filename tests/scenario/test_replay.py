@@ -14,11 +14,11 @@ import synthetic  # noqa: E402
 
 from hmt_mj.analysis.residual import analyse, ljung_box, shift_time  # noqa: E402
 from hmt_mj.diagnosis.calibrate import calibrate, free_parameter, integrated_time  # noqa: E402
-from hmt_mj.diagnosis.replay import ReplayTcu, compare, replay  # noqa: E402
+from hmt_mj.diagnosis.replay import ReplayTcu, compare, replay, smooth_speed  # noqa: E402
 from hmt_mj.errors import InputError  # noqa: E402
 from hmt_mj.interface import Observation  # noqa: E402
 from hmt_mj.io.measurement import load_run  # noqa: E402
-from hmt_mj.params import Params  # noqa: E402
+from hmt_mj.params import Params, with_paths  # noqa: E402
 
 SUBSHIFTS = ("subshift-12-100nm", "subshift-12-300nm", "subshift-12-nodelay")
 
@@ -164,3 +164,30 @@ def test_calibration_recovers_perturbed_declared_parameters():
     assert cal.ci95[0, 0] < mu < cal.ci95[0, 1]
     assert cal.ci95[1, 0] < fill < cal.ci95[1, 1]
     assert len(cal.cost_trace) == cal.n_sims
+
+
+def test_replay_on_the_measured_plate(nominal_run):
+    """``sim.replay_stroke_cutoff_hz`` > 0: the HSU strokes as measured, low-passed at that
+    cutoff (``smooth_speed``, zero phase), and the valve command drives nothing; the rest of the
+    rig replays as with the plate (the run is the nominal rig's, so the hydromechanical outputs
+    keep the bounds of test_nominal_replay_reproduces_the_nominal_rig)."""
+    from hmt_mj.io.measurement import MeasuredRun
+
+    run = nominal_run
+    p = with_paths(Params(), {"sim.replay_stroke_cutoff_hz": 2.0})
+    r = replay(run, p)
+    want = smooth_speed(np.asarray(run["istroke"]), run.sample_rate_hz, 2.0)
+    # the plant period is the run's sample period: the prescribed stroke lands on the samples
+    assert float(np.max(np.abs(np.asarray(r["istroke"]) - want))) < 1e-12
+    errs = {e.channel: e for e in compare(run, r)}
+    assert errs["p_cl2_pa"].rms < 0.15e5
+    assert errs["w_out_rad_s"].rms < 0.5
+    assert errs["tq_out_nm"].nccp > 0.99
+    shifted = MeasuredRun(name="shifted-u", description=run.description,
+                          channels={**run.channels, "u_stroke": np.asarray(run["u_stroke"]) + 0.2})
+    assert np.array_equal(replay(shifted, p)["tq_out_nm"], r["tq_out_nm"])
+    # a run without the stroke channel cannot be replayed on it: the error names run and field
+    ch = {k: v for k, v in run.channels.items() if k != "istroke"}
+    bad = MeasuredRun(name="no-stroke", description=run.description, channels=ch)
+    with pytest.raises(InputError, match="'no-stroke'.*replay_stroke_cutoff_hz.*'istroke'"):
+        replay(bad, p)
