@@ -81,7 +81,21 @@ def _load(paths: Sequence[str]) -> list[MeasuredRun]:
 
 
 def _params_arg(args: Any) -> Params:
-    return load_params(getattr(args, "params", None))
+    """``--params FILE`` (default: the defaults), then ``--measured-stroke [HZ]`` if given."""
+    p = load_params(getattr(args, "params", None))
+    hz = getattr(args, "measured_stroke", None)
+    if hz is not None:
+        p = with_paths(p, {"sim.replay_stroke_cutoff_hz": hz}, origin="--measured-stroke")
+    return p
+
+
+def _add_measured_stroke_arg(sp: argparse.ArgumentParser) -> None:
+    sp.add_argument("--measured-stroke", type=float, metavar="HZ", nargs="?",
+                    const=MEASURED_STROKE_CUTOFF_HZ,
+                    help="replay on the measured stroke, low-passed at HZ (default "
+                         f"{MEASURED_STROKE_CUTOFF_HZ:g}), instead of the valve command "
+                         "through the plate's hysteresis (sim.replay_stroke_cutoff_hz; "
+                         "docs/diagnosis.md)")
 
 
 def cmd_replay(args: Any) -> int:
@@ -123,9 +137,6 @@ def cmd_replay(args: Any) -> int:
 def cmd_diagnose(args: Any) -> int:
     """``hmt-mj diagnose RUN [RUN ...]``: rank the library's effects, accept one or none."""
     p = _params_arg(args)
-    if args.measured_stroke is not None:
-        p = with_paths(p, {"sim.replay_stroke_cutoff_hz": args.measured_stroke},
-                       origin="--measured-stroke")
     declared = tuple(DECLARED)
     if args.declare:
         extra = [k.strip() for k in args.declare.split(",")]
@@ -197,6 +208,7 @@ def add_parsers(sub: Any) -> None:
     sp.add_argument("--shift-quality", action="store_true",
                     help="also score every sub-shift, measured against replayed (minimum "
                          "torque ratio, duration, peak-to-peak; docs/shift-quality.md)")
+    _add_measured_stroke_arg(sp)
     sp.set_defaults(func=cmd_replay)
     sp = sub.add_parser("diagnose", help="find which effect of the library explains "
                                "the residual; write a report")
@@ -215,12 +227,7 @@ def add_parsers(sub: Any) -> None:
     sp.add_argument("--lockup-timing", action="store_true",
                     help="fit each clutch lock-up's timing instead of the torque samples at it "
                          "(docs/diagnosis.md)")
-    sp.add_argument("--measured-stroke", type=float, metavar="HZ", nargs="?",
-                    const=MEASURED_STROKE_CUTOFF_HZ,
-                    help="replay on the measured stroke, low-passed at HZ (default "
-                         f"{MEASURED_STROKE_CUTOFF_HZ:g}), instead of the valve command "
-                         "through the plate's hysteresis (sim.replay_stroke_cutoff_hz; "
-                         "docs/diagnosis.md)")
+    _add_measured_stroke_arg(sp)
     sp.add_argument("--declare", metavar="A,B",
                     help="calibrate these parameters (dotted keys, e.g. inertia.motor_kgm2) "
                          "with the declared set")

@@ -245,7 +245,8 @@ def test_cli_parsers_register():
     ap = argparse.ArgumentParser()
     add_parsers(ap.add_subparsers(dest="command"))
     a = ap.parse_args(["replay", "x.json", "--json"])
-    assert a.func is cmd_replay and a.json
+    assert a.func is cmd_replay and a.json and a.measured_stroke is None
+    assert ap.parse_args(["replay", "x.json", "--measured-stroke", "3"]).measured_stroke == 3.0
     a = ap.parse_args(["diagnose", "a.json", "b.json", "--out", "d", "--json"])
     assert a.func is cmd_diagnose and a.run == ["a.json", "b.json"] and a.out == "d"
     a = ap.parse_args(["diagnose", "a.json", "--channels", "tq_out_nm,w_out_rpm"])
