@@ -26,7 +26,10 @@ change of MuJoCo's own time per step is listed separately (an effect that adds a
 damper makes ``mj_step`` dearer, not Python; a different trajectory changes it too).
 
 Last, the 2.65 s sub-shift replay (``hmt-mj replay ../shared/bench/subshift-12-100nm``:
-``replay`` plus ``compare``) is timed the same way, if the shared bench data is found.
+``replay`` plus ``compare``) is timed the same way, if the shared bench data is found, with the
+plate played through its hysteresis (the default) and on the measured stroke
+(``--measured-stroke``, ``sim.replay_stroke_cutoff_hz`` = 2 Hz), interleaved; their ratio is
+printed.
 
 Targets (issue 13): beyond mj_step <= 6 µs per period with the controller and no effects;
 launch <= 0.2 s wall; replay <= 30 ms.
@@ -42,7 +45,7 @@ from typing import Any
 
 import mujoco
 
-from hmt_mj.diagnosis.replay import compare, replay
+from hmt_mj.diagnosis.replay import MEASURED_STROKE_CUTOFF_HZ, compare, replay
 from hmt_mj.experiments.scenarios import launch_run
 from hmt_mj.io.measurement import UnknownColumnWarning, load_run
 from hmt_mj.params import Params
@@ -259,6 +262,8 @@ def measure_dt(dt: float, reps: int, effects: list[str], run: Any) -> None:
     res: dict[str, list[dict[str, float]]] = {c: [] for c in configs}
     bares: list[float] = []
     reps_replay: list[dict[str, float]] = []
+    reps_measured: list[dict[str, float]] = []
+    p_measured = p.replace({"sim": {"replay_stroke_cutoff_hz": MEASURED_STROKE_CUTOFF_HZ}})
     failed: dict[str, str] = {}
     n = 0
     for _ in range(reps):
@@ -281,6 +286,7 @@ def measure_dt(dt: float, reps: int, effects: list[str], run: Any) -> None:
             res[name].append(r)
         if run is not None:
             reps_replay.append(replay_once(p, run))
+            reps_measured.append(replay_once(p_measured, run))
 
     def col(name: str, key: str) -> list[float]:
         return [r[key] for r in res[name]]
@@ -329,6 +335,12 @@ def measure_dt(dt: float, reps: int, effects: list[str], run: Any) -> None:
         print(f"  loop {_fmt([r['loop_s'] * 1e3 for r in rr], '.1f')} ms wall; mj_step "
               f"{_fmt([r['step_us'] for r in rr])} µs/period, beyond mj_step "
               f"{_fmt([r['gap_us'] - over for r in rr])} µs/period (TCU playback at 1 kHz)")
+        rm = reps_measured
+        ratio = [m["cpu_s"] / v["cpu_s"] for m, v in zip(rm, rr, strict=True)]
+        print(f"  on the measured stroke: replay+compare "
+              f"{_fmt([r['cpu_s'] * 1e3 for r in rm], '.1f')} ms CPU, beyond mj_step "
+              f"{_fmt([r['gap_us'] - over for r in rm])} µs/period; CPU ratio to the valve "
+              f"replay {_fmt(ratio, '.3f')} (same repetition)")
 
 
 def _bench_run() -> Any:

@@ -6,6 +6,9 @@ per case, and sensor noise. ``INDEX.md`` says what each case carries and gives t
 the true values of the declared parameters are known (nominal × (1 + d)). Each case is diagnosed
 once, on its three sub-shift runs together, exactly as ``hmt-mj diagnose`` does (default
 declared set, default settings), and the tests below share that result (issue 11, points 3-5).
+``none`` is also diagnosed once with the identification settings (IDENTIFY_PARAMS,
+IDENTIFY_DECLARED: ``--lockup-timing --measured-stroke --declare inertia.motor_kgm2``), which
+meet points 3 and 4 together.
 """
 
 from __future__ import annotations
@@ -271,7 +274,8 @@ def test_residual_of_the_plant_without_effects(diagnosed):
     torque ≤ 3 N·m RMS, HSU pressure ≤ 2.5 bar, output speed ≤ 1.5 r/min (its sensor noise is
     1 r/min). Met on every run and channel but the output torque of subshift-12-nodelay (3.79
     N·m: the kiss ramp and the ~16 Hz mode after lock-up, docs/diagnosis.md), which is asserted
-    to improve only."""
+    to improve only; with the identification settings it is met too
+    (test_identification_of_the_plant_without_effects)."""
     d = diagnosed("none")
     limits = {"tq_in_nm": 3.0, "tq_out_nm": 3.0, "p_hsu_pa": 2.5 * BAR_TO_PA,
               "w_out_rad_s": 1.5 * RPM_TO_RAD_S}
