@@ -191,3 +191,16 @@ def test_replay_on_the_measured_plate(nominal_run):
     bad = MeasuredRun(name="no-stroke", description=run.description, channels=ch)
     with pytest.raises(InputError, match="'no-stroke'.*replay_stroke_cutoff_hz.*'istroke'"):
         replay(bad, p)
+
+
+def test_prescribed_stroke_must_start_at_the_initial_stroke(nominal_run):
+    """``simulate(..., istroke=)`` refuses a stroke profile that does not start where the
+    initial state puts the plate (the steady state would be computed at another stroke)."""
+    from hmt_mj.diagnosis.replay import initial_state
+    from hmt_mj.sim.rig import run_rig
+
+    init = initial_state(nominal_run)
+    with pytest.raises(InputError, match="istroke: the prescribed stroke starts at"):
+        run_rig(Params(), ReplayTcu(nominal_run, period_s=1e-3), duration_s=0.01, initial=init,
+                w_in_rad_s=float(nominal_run["w_in_rad_s"][0]), tq_load_nm=100.0,
+                istroke=init.istroke + 0.01)
