@@ -1126,6 +1126,7 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
              if not p0.effects.get(c, {}).get("enabled", False)]
     for c in cands:
         effect_class(c, origin="diagnose: candidates")
+    declared_fp = [declared_parameter(p0, k) for k in declared]  # an unknown key: refused here
     chans = _asked_channels(channels, runs_l) if channels is not None else None
     # 1. before
     before_res = [replay(r, p0) for r in runs_l]
@@ -1135,7 +1136,6 @@ def diagnose(runs: Sequence[MeasuredRun] | MeasuredRun, params: Params | None = 
         if not chans:
             raise InputError("diagnose: no output channel common to every run to fit")
     resid_before = [analyse(r, res, chans) for r, res in zip(runs_l, before_res, strict=True)]
-    declared_fp = [declared_parameter(p0, k) for k in declared]
     # the weights from the nominal replays just made (the declared parameters at their
     # nominal values are p0 itself)
     probe = Objective(runs_l, p0, declared_fp, channels=chans, start_results=before_res,

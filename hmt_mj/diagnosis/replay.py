@@ -382,7 +382,7 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
                              "'istroke' channel")
         s_meas = smooth_speed(np.asarray(run["istroke"], dtype=float), run.sample_rate_hz,
                               cutoff)
-        stroke = np.clip(np.interp(grid, t_run, s_meas), -1.0, 1.0)
+        stroke = np.interp(grid, t_run, s_meas)  # PrescribedStroke clips to the end stops
         init = dataclasses.replace(init, istroke=float(stroke[0]))
     tcu = ReplayTcu(run, period_s=plant_dt, initial_valves=init.engaged(), u0=0.0)
     # The run's time base may not start at 0: the controller sees run time.
@@ -398,8 +398,9 @@ def replay(run: MeasuredRun, params: Params | None = None, *, hm: Any = None,
 def smooth_speed(w: np.ndarray, fs_hz: float, cutoff_hz: float = W_IN_CUTOFF_HZ) -> np.ndarray:
     """Zero-phase 2nd-order Butterworth low-pass of a measured input signal.
 
-    The input speed (the set point of the model's speed loop), and the input torque that sets a
-    proportional loop's droop.
+    The input speed (the set point of the model's speed loop), the input torque that sets a
+    proportional loop's droop, and the stroke of a replay on the measured plate
+    (``sim.replay_stroke_cutoff_hz``).
     """
     from scipy import signal
 
