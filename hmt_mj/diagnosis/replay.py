@@ -243,15 +243,17 @@ def rig_params(run: MeasuredRun, params: Params) -> Params:
     """``params`` with the rig's declared vehicle inertia and line pressure applied.
 
     The vehicle inertia is matched by scaling ``vehicle.mass_kg`` (the other vehicle values
-    set the speed conversion and are left alone).
+    set the speed conversion and are left alone). The rig emulates its declared inertia times
+    ``vehicle.rig_inertia_scale`` (1 unless a calibration declares the rig's tolerance).
     """
     rig = run.description.rig
     over: dict[str, dict[str, Any]] = {}
     if rig.vehicle_inertia_kgm2 is not None:
-        j = params.vehicle.inertia_at_output_kgm2
-        if abs(j - rig.vehicle_inertia_kgm2) > 1e-6 * j:
-            v = params.vehicle
-            mass = (rig.vehicle_inertia_kgm2 * v.final_drive_ratio**2 - v.wheel_inertia_kgm2) / (
+        v = params.vehicle
+        j = v.inertia_at_output_kgm2
+        target = rig.vehicle_inertia_kgm2 * v.rig_inertia_scale
+        if abs(j - target) > 1e-6 * j:
+            mass = (target * v.final_drive_ratio**2 - v.wheel_inertia_kgm2) / (
                 v.tire_radius_m**2)
             over["vehicle"] = {"mass_kg": mass}
     if rig.line_pressure_pa is not None and abs(

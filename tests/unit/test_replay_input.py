@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from hmt_mj.cli.main import main
-from hmt_mj.diagnosis.replay import MIN_REPLAY_SAMPLES, replay, smooth_speed
+from hmt_mj.diagnosis.replay import MIN_REPLAY_SAMPLES, replay, rig_params, smooth_speed
 from hmt_mj.errors import InputError
 from hmt_mj.io.measurement import MeasuredRun, RunDescription, save_run
+from hmt_mj.io.measurement.description import Rig
+from hmt_mj.params import Params
 from hmt_mj.units import RPM_TO_RAD_S
 
 RATE_HZ = 1000.0  # the bench's sampling rate (shared/bench/*.json: sample_rate_hz)
@@ -56,3 +58,18 @@ def test_cli_replay_of_a_3_sample_file_fails_naming_the_minimum(
     assert main(["replay", str(data)]) == 2  # 2: hmt-mj's exit status for an HmtError
     err = capsys.readouterr().err
     assert "short3" in err and "3 samples" in err and "MIN_REPLAY_SAMPLES = 16" in err, err
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.951, 1.05])
+def test_the_rig_emulates_its_declared_inertia_times_its_tolerance(scale: float) -> None:
+    # 4.068 kg·m²: the inertia the bench runs declare (shared/bench/*.json, rig); 0.951: the
+    # emulated inertia of bench-cases/hsu_leak_growth (INDEX.md: J_veh_scale -4.91 %)
+    run = short_run(MIN_REPLAY_SAMPLES)
+    run = MeasuredRun(name=run.name, channels=run.channels, description=RunDescription(
+        experiment="short", sample_rate_hz=RATE_HZ, rig=Rig(vehicle_inertia_kgm2=4.068)))
+    base = Params().replace({"vehicle": {"mass_kg": 3000.0, "rig_inertia_scale": scale}})
+    p = rig_params(run, base)
+    assert p.vehicle.inertia_at_output_kgm2 == pytest.approx(4.068 * scale, rel=1e-12)
+    assert p.vehicle.tire_radius_m == base.vehicle.tire_radius_m  # the speed conversion kept
+    # without a declared inertia the parameter's own vehicle stays (ours is not a rig)
+    assert rig_params(short_run(MIN_REPLAY_SAMPLES), base) is base
