@@ -222,7 +222,8 @@ def add_parsers(sub: Any) -> None:
     sp.add_argument("--candidates", metavar="A,B", help="only these effects")
     sp.add_argument("--channels", metavar="A,B",
                     help="fit and score these output channels, by file column (w_out_rpm) or "
-                         "SI name (default: the informative or misfit ones)")
+                         "SI name, and the input speed w_in_rpm, which the replay's speed loop "
+                         "makes the model's own (default: the informative or misfit outputs)")
     sp.add_argument("--no-record", action="store_true", help="no Rerun recording")
     sp.add_argument("--lockup-timing", action="store_true",
                     help="fit each clutch lock-up's timing instead of the torque samples at it "

@@ -80,7 +80,14 @@ import numpy as np
 from scipy import optimize, stats
 
 from hmt_mj.diagnosis import lockup
-from hmt_mj.diagnosis.replay import OUTPUT_CHANNELS, channel_span, replay, span_floor
+from hmt_mj.diagnosis.replay import (
+    FIT_CHANNELS,
+    OUTPUT_CHANNELS,
+    channel_span,
+    fit_si_name,
+    replay,
+    span_floor,
+)
 from hmt_mj.errors import InputError, SimulationError
 from hmt_mj.io.measurement import MeasuredRun
 from hmt_mj.params import Params, get_path, path_field, with_paths
@@ -301,7 +308,9 @@ class Objective:
     free : sequence of FreeParameter
         The free parameters.
     channels : sequence of str, optional
-        Output channels to fit (default: :func:`informative_channels` of each run).
+        Channels to fit, measured outputs or the replayed input speed, by file column or SI
+        name (:func:`hmt_mj.diagnosis.replay.fit_si_name`; default: :func:`informative_channels`
+        of each run).
     sigma : mapping, optional
         ``(run index, channel) -> σ`` weights (default: from the starting model).
     enable : sequence of str
@@ -336,7 +345,8 @@ class Objective:
         self.enable = tuple(enable)
         self.channels: list[list[str]] = []
         for r in self.runs:
-            chans = list(channels) if channels is not None else informative_channels(r)
+            chans = ([fit_si_name(c, "calibrate: channels") for c in channels]
+                     if channels is not None else informative_channels(r))
             chans = [c for c in chans if r.has(c)]
             if not chans:
                 raise InputError(f"calibrate: run {r.name!r}: no output channel to fit")
@@ -349,7 +359,7 @@ class Objective:
         self._results: dict[tuple[float, ...], list[RunResult]] = {}  # replays by point
         self._pool: ProcessPoolExecutor | None = None  # open inside parallel()
         names = sorted({c for cs in self.channels for c in cs},
-                       key=lambda c: OUTPUT_CHANNELS.index(c))
+                       key=lambda c: FIT_CHANNELS.index(c))
         runs_idx, chan_idx, ts = [], [], []
         for k, (r, cs) in enumerate(zip(self.runs, self.channels, strict=True)):
             t = np.asarray(r.time_s)
@@ -1013,7 +1023,8 @@ def calibrate(runs: Sequence[MeasuredRun] | MeasuredRun, free: Sequence[str | Fr
     params : Params, optional
         Start and fixed values (default: the nominal set).
     channels : sequence of str, optional
-        Output channels to fit (default: the informative ones of each run).
+        Channels to fit (as :class:`Objective` takes them; default: the informative ones of
+        each run).
     sigma : mapping, optional
         Channel weights ``(run index, channel) -> σ`` in SI (default: the start model's RMS
         residual).

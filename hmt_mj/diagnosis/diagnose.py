@@ -91,9 +91,17 @@ from hmt_mj.diagnosis.calibrate import (
     informative_channels,
     set_values,
 )
-from hmt_mj.diagnosis.replay import OUTPUT_CHANNELS, ChannelError, compare, replay, span_floor
+from hmt_mj.diagnosis.replay import (
+    FIT_CHANNELS,
+    OUTPUT_CHANNELS,
+    ChannelError,
+    compare,
+    fit_si_name,
+    replay,
+    span_floor,
+)
 from hmt_mj.errors import InputError, SimulationError
-from hmt_mj.io.measurement import MeasuredRun, output_si_name
+from hmt_mj.io.measurement import MeasuredRun
 from hmt_mj.params import Params
 from hmt_mj.plant.effects import effect_class, names
 from hmt_mj.units import display_name, display_unit
@@ -102,6 +110,7 @@ __all__ = [
     "DECLARED",
     "DECLARED_DRAG_REL",
     "DECLARED_INERTIA_REL",
+    "DECLARED_DRIVE_REL",
     "EVIDENCE_MIN_SHARE",
     "MAX_EFFECTS",
     "RESAMPLES",
@@ -156,16 +165,27 @@ DECLARED_INERTIA_REL: tuple[float, float] = (0.25, 4.0)
 inertias are assumptions, the paper gives none (PHYSICS.md §3.2)."""
 
 
+DECLARED_DRIVE_REL: tuple[float, float] = (0.2, 5.0)
+"""Bounds of a declared gain of the bench's speed loop (``drive.speed_gain_nm_s_rad``,
+``drive.integral_gain_nm_rad``; not in :data:`DECLARED`, a user adds them with ``hmt-mj
+diagnose --declare``) relative to its nominal value: the nominal gains are assumptions
+(``DriveParams``), and on shared/bench-cases the integral gain comes out near 0.3× nominal
+(docs/diagnosis.md, "The bench's speed loop")."""
+
+
 def declared_parameter(params: Params, key: str) -> FreeParameter:
     """The :class:`FreeParameter` of one declared parameter.
 
-    A viscous drag gets :data:`DECLARED_DRAG_REL`, a shaft inertia :data:`DECLARED_INERTIA_REL`;
-    the others ``free_parameter``'s defaults.
+    A viscous drag gets :data:`DECLARED_DRAG_REL`, a shaft inertia :data:`DECLARED_INERTIA_REL`,
+    a gain of the speed loop :data:`DECLARED_DRIVE_REL`; the others ``free_parameter``'s
+    defaults.
     """
     if key.startswith("losses.drag_"):
         return free_parameter(params, key, rel=DECLARED_DRAG_REL)
     if key.startswith("inertia."):
         return free_parameter(params, key, rel=DECLARED_INERTIA_REL)
+    if key in ("drive.speed_gain_nm_s_rad", "drive.integral_gain_nm_rad"):
+        return free_parameter(params, key, rel=DECLARED_DRIVE_REL)
     return free_parameter(params, key)
 
 
@@ -1040,16 +1060,16 @@ def fit_channels(runs: Sequence[MeasuredRun],
 
 
 def _asked_channels(channels: Sequence[str], runs: Sequence[MeasuredRun]) -> list[str]:
-    """Return the SI names of ``channels`` (file columns or SI names), in output order.
+    """Return the SI names of ``channels`` (file columns or SI names), in table order.
 
-    Refused, naming the argument and the run's file, if one is not a measured output or a run
-    lacks it.
+    Refused, naming the argument and the run's file, if one is neither a measured output nor a
+    replayed input (:data:`hmt_mj.diagnosis.replay.REPLAYED_INPUTS`), or a run lacks it.
     """
-    asked = {output_si_name(c, "diagnose: channels"): c for c in channels}
+    asked = {fit_si_name(c, "diagnose: channels"): c for c in channels}
     if not asked:
         raise InputError("diagnose: channels: empty; name at least one output channel, or "
                          "leave it out to fit the informative ones")
-    chans = [c for c in OUTPUT_CHANNELS if c in asked]
+    chans = [c for c in FIT_CHANNELS if c in asked]
     for r in runs:
         missing = [asked[c] for c in chans if not r.has(c)]
         if missing:

@@ -54,7 +54,7 @@ import numpy as np
 
 from hmt_mj.errors import InputError
 from hmt_mj.interface import CLUTCH_NAMES, Command, Observation, valve_on
-from hmt_mj.io.measurement import CHANNELS, MeasuredRun
+from hmt_mj.io.measurement import CHANNELS, MeasuredRun, output_si_name
 from hmt_mj.params import Params
 from hmt_mj.physics.hysteresis import nccp, rms
 from hmt_mj.sim.loop import InitialState
@@ -63,7 +63,9 @@ from hmt_mj.sim.rig import run_rig
 from hmt_mj.units import BAR_TO_PA, RPM_TO_RAD_S, display_of_si_unit
 
 __all__ = [
+    "FIT_CHANNELS",
     "OUTPUT_CHANNELS",
+    "REPLAYED_INPUTS",
     "SPAN_FLOOR",
     "ChannelError",
     "ReplayTcu",
@@ -104,6 +106,34 @@ VALVE_CHANNELS: tuple[str, ...] = tuple(f"cmd_{c.lower()}" for c in CLUTCH_NAMES
 
 OUTPUT_CHANNELS: tuple[str, ...] = tuple(s.si_name for s in CHANNELS if s.role == "output")
 """The measured channels a replay compares with (SI names)."""
+
+REPLAYED_INPUTS: tuple[str, ...] = ("w_in_rad_s",)
+"""Input channels whose replayed value is the model's own, so that a calibration may fit them:
+the drive's PI loop holds a set point made from the measured input speed low-passed at
+:data:`SET_POINT_CUTOFF_HZ`, and the dips and recoveries at each shift are the model's. Fitted,
+they identify the bench's speed loop (docs/diagnosis.md, "The bench's speed loop"). Not in a
+replay's default comparison (:func:`compare`): only where a user names them."""
+
+FIT_CHANNELS: tuple[str, ...] = OUTPUT_CHANNELS + REPLAYED_INPUTS
+"""Every channel a calibration or a diagnosis can fit, in the order their tables use."""
+
+_REPLAYED_BY_NAME: Mapping[str, str] = {
+    n: s.si_name for s in CHANNELS if s.si_name in REPLAYED_INPUTS for n in (s.column, s.si_name)}
+
+
+def fit_si_name(name: str, label: str) -> str:
+    """Return the SI name of ``name``, a measured output or a replayed input (file column or SI).
+
+    Anything else is refused with a message that starts with ``label``.
+    """
+    if name in _REPLAYED_BY_NAME:
+        return _REPLAYED_BY_NAME[name]
+    try:
+        return output_si_name(name, label)
+    except InputError as exc:
+        cols = ", ".join(s.column for s in CHANNELS if s.si_name in REPLAYED_INPUTS)
+        raise InputError(f"{exc}; of the inputs, {cols} can be fitted too (the replay's speed "
+                         "loop makes it the model's own)") from None
 
 SPAN_FLOOR: Mapping[str, float] = {
     "istroke": 0.01,

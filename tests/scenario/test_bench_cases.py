@@ -22,8 +22,9 @@ import pytest
 
 from hmt_mj.analysis.bench_shifts import shift_agreement
 from hmt_mj.diagnosis import lockup
-from hmt_mj.diagnosis.diagnose import DECLARED, diagnose
-from hmt_mj.diagnosis.replay import MEASURED_STROKE_CUTOFF_HZ, replay
+from hmt_mj.diagnosis.calibrate import calibrate
+from hmt_mj.diagnosis.diagnose import DECLARED, declared_parameter, diagnose
+from hmt_mj.diagnosis.replay import MEASURED_STROKE_CUTOFF_HZ, compare, replay
 from hmt_mj.io.measurement.readers import load_run
 from hmt_mj.params import Params, with_paths
 from hmt_mj.units import BAR_TO_PA, RPM_TO_RAD_S
@@ -316,6 +317,32 @@ def test_identification_of_the_plant_without_effects(diagnosed, bench_cases_dir:
         after = {e.channel: e.rms for e in d.after[k]}
         for ch, lim in limits.items():
             assert after[ch] <= lim, (name, ch, after[ch])
+
+
+@pytest.mark.slow
+@group("none")
+def test_speed_loop_from_the_input_speed(diagnosed):
+    """The replay's drive is a PI speed loop (DriveParams, gains assumed), so the input speed's
+    dip and recovery at each shift are the model's own and a calibration may fit them
+    (replay.REPLAYED_INPUTS). Fitting the loop's two gains to the input speed and the torques
+    on the identification baseline of bench-cases/none: the fit lowers its cost, identifies
+    both gains (inside their bounds, finite intervals: no finding), and the no-delay run's
+    output torque falls, since in the tie-up after the lock-up (both range clutches locked) the
+    drivetrain is geared to the input shaft and the output torque follows the input's
+    acceleration, which the loop sets (docs/diagnosis.md, "The bench's speed loop")."""
+    d = diagnosed("none", identify=True)
+    keys = ("drive.speed_gain_nm_s_rad", "drive.integral_gain_nm_rad")
+    free = [declared_parameter(d.params_after, k) for k in keys]
+    cal = calibrate(d.measured, free, d.params_after,
+                    channels=["tq_out_nm", "tq_in_nm", "w_in_rpm"], lockup_timing=True,
+                    workers=2, max_nfev=4, search_evals=12)
+    assert cal.cost < cal.cost0, (cal.cost, cal.cost0)
+    assert cal.findings() == [], cal.findings()
+    assert np.all(np.isfinite(cal.ci95)), cal.ci95
+    k = list(d.runs).index("subshift-12-nodelay")
+    before = {e.channel: e.rms for e in d.after[k]}["tq_out_nm"]
+    after = compare(d.measured[k], replay(d.measured[k], cal.params), ["tq_out_nm"])[0].rms
+    assert after < before, (after, before)
 
 
 @pytest.fixture(scope="module")

@@ -275,15 +275,19 @@ def test_cli_diagnose_option_errors(bench_cases_dir: Path, capsys: pytest.Captur
 
 
 @pytest.mark.parametrize("channels, needle", [
-    (["w_in_rpm"], "diagnose: channels: 'w_in_rpm' is an input channel, not a measured output"),
+    (["tq_load_nm"], "diagnose: channels: 'tq_load_nm' is an input channel, not a measured "
+                     "output; the outputs are "),
+    (["u_stroke"], "of the inputs, w_in_rpm can be fitted too"),
     (["tq_out_Nm"], "diagnose: channels: 'tq_out_Nm' is not a channel of the measurement format"),
     ([], "diagnose: channels: empty"),
     (["tq_out_nm", "w_motor_rpm"], "diagnose: channels: run 'subshift-12-100nm' ("),
 ])
 def test_channels_argument_errors(bench_cases_dir: Path, channels: list[str], needle: str):
     """A channel the user names is fitted or refused before any replay, never dropped in
-    silence: an unknown name, an input, an empty list, or one a run lacks (the bench-case runs
-    record no HSU motor speed) each stop the diagnosis with a message naming the argument."""
+    silence: an unknown name, an input other than the input speed (the load's set point, the
+    stroke valve's command: the replay plays them back), an empty list, or one a run lacks (the
+    bench-case runs record no HSU motor speed) each stop the diagnosis with a message naming the
+    argument."""
     from hmt_mj.errors import InputError
     from hmt_mj.io.measurement import load_run
     run = load_run(bench_cases_dir / "none" / "subshift-12-100nm.json")

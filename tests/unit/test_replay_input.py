@@ -73,3 +73,17 @@ def test_the_rig_emulates_its_declared_inertia_times_its_tolerance(scale: float)
     assert p.vehicle.tire_radius_m == base.vehicle.tire_radius_m  # the speed conversion kept
     # without a declared inertia the parameter's own vehicle stays (ours is not a rig)
     assert rig_params(short_run(MIN_REPLAY_SAMPLES), base) is base
+
+
+def test_the_input_speed_is_the_one_input_a_fit_may_name() -> None:
+    # the replay's PI speed loop makes the input speed's dips the model's own (REPLAYED_INPUTS);
+    # every other input is played back, so fitting it would compare the run with itself
+    from hmt_mj.diagnosis.replay import FIT_CHANNELS, OUTPUT_CHANNELS, fit_si_name
+    assert fit_si_name("w_in_rpm", "x") == fit_si_name("w_in_rad_s", "x") == "w_in_rad_s"
+    assert fit_si_name("tq_out_nm", "x") == "tq_out_nm"
+    assert FIT_CHANNELS == (*OUTPUT_CHANNELS, "w_in_rad_s")
+    for name in ("tq_load_nm", "u_stroke", "cmd_cl1"):
+        with pytest.raises(InputError) as info:
+            fit_si_name(name, "calibrate: channels")
+        msg = str(info.value)
+        assert msg.startswith(f"calibrate: channels: {name!r}") and "w_in_rpm" in msg, msg
