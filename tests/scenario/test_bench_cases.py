@@ -321,7 +321,7 @@ def test_identification_of_the_plant_without_effects(diagnosed, bench_cases_dir:
 
 @pytest.mark.slow
 @group("none")
-def test_speed_loop_from_the_input_speed(diagnosed):
+def test_speed_loop_from_the_input_speed(diagnosed, bench_cases_dir: Path):
     """The replay's drive is a PI speed loop (DriveParams, gains assumed), so the input speed's
     dip and recovery at each shift are the model's own and a calibration may fit them
     (replay.REPLAYED_INPUTS). Fitting the loop's two gains to the input speed and the torques
@@ -329,7 +329,9 @@ def test_speed_loop_from_the_input_speed(diagnosed):
     both gains (inside their bounds, finite intervals: no finding), and the no-delay run's
     output torque falls, since in the tie-up after the lock-up (both range clutches locked) the
     drivetrain is geared to the input shaft and the output torque follows the input's
-    acceleration, which the loop sets (docs/diagnosis.md, "The bench's speed loop")."""
+    acceleration, which the loop sets (docs/diagnosis.md, "The bench's speed loop"). On the
+    launch, which neither fit saw, the 2→3 kiss jolt agrees within TOLERANCES with the loop
+    held and with it fitted, and closer to the bench's with it fitted."""
     d = diagnosed("none", identify=True)
     keys = ("drive.speed_gain_nm_s_rad", "drive.integral_gain_nm_rad")
     free = [declared_parameter(d.params_after, k) for k in keys]
@@ -343,6 +345,17 @@ def test_speed_loop_from_the_input_speed(diagnosed):
     before = {e.channel: e.rms for e in d.after[k]}["tq_out_nm"]
     after = compare(d.measured[k], replay(d.measured[k], cal.params), ["tq_out_nm"])[0].rms
     assert after < before, (after, before)
+    # a run it was not fitted to: the launch's 2→3 kiss jolt (peak-to-peak of the output
+    # torque) moves towards the bench's, replayed on the valve's plate as a TCU drives it
+    launch = load_run(bench_cases_dir / "none" / "launch-15kph.json")
+    err = []
+    for p in (d.params_after, cal.params):
+        pv = with_paths(p, {"sim.replay_stroke_cutoff_hz": 0.0})
+        (a,) = [a for a in shift_agreement(launch, replay(launch, pv), pv)
+                if a.label.startswith("2->3")]
+        assert a.ok, (a.label, a.failures)
+        err.append(abs(a.differences["peak_to_peak_rel"]))
+    assert err[1] < err[0], err
 
 
 @pytest.fixture(scope="module")
@@ -382,9 +395,30 @@ def test_shift_quality_of_the_calibrated_model(none_shifts):
     "not met since the PI replay drive: the launch's 2→3 kiss jolt, peak-to-peak, is 16.6 % "
     "larger in the model than on the bench (tolerance ±15 %; it was +12 % with the former "
     "proportional drive, and the integral gain trades it: 500 N·m/rad gives +12.6 % but moves "
-    "the leakage coefficient's interval off its true value). docs/diagnosis.md"))
+    "the leakage coefficient's interval off its true value). The identification settings' "
+    "calibration meets it: test_shift_quality_of_the_identified_model. docs/diagnosis.md"))
 def test_shift_quality_of_the_launch_2_3(none_shifts):
     """issue 14 point 5 for the launch's 2→3, which the calibration was not fitted to."""
     for name, a in none_shifts:
         if _launch_2_3(name, a.label):
             assert a.ok, (name, a.label, a.failures)
+
+
+@pytest.mark.slow
+@group("none")
+def test_shift_quality_of_the_identified_model(diagnosed, bench_cases_dir: Path):
+    """issue 14 point 5 with the identification settings' calibration (IDENTIFY_PARAMS,
+    IDENTIFY_DECLARED), replayed as a TCU would drive it: the plate from the valve's command
+    (sim.replay_stroke_cutoff_hz 0; the measured plate kept only the plate's drift out of the
+    fit, and a launch's stroke is not held). Every shift of bench-cases/none agrees within
+    TOLERANCES, the launch's 2→3 included, which the default calibration misses (the strict
+    expected failure above): the launch was not fitted, so this is the calibration predicting
+    a run it has not seen."""
+    d = diagnosed("none", identify=True)
+    p = with_paths(d.params_after, {"sim.replay_stroke_cutoff_hz": 0.0})
+    launch = load_run(bench_cases_dir / "none" / "launch-15kph.json")
+    shifts = [(r.name, a) for r in (*d.measured, launch)
+              for a in shift_agreement(r, replay(r, p), p)]
+    assert len(shifts) == 5, [f"{n} {a.label}" for n, a in shifts]
+    for name, a in shifts:
+        assert a.ok, (name, a.label, a.failures)
