@@ -109,8 +109,8 @@ from hmt_mj.units import display_name, display_unit
 __all__ = [
     "DECLARED",
     "DECLARED_DRAG_REL",
-    "DECLARED_INERTIA_REL",
     "DECLARED_DRIVE_REL",
+    "DECLARED_INERTIA_REL",
     "EVIDENCE_MIN_SHARE",
     "MAX_EFFECTS",
     "RESAMPLES",
@@ -169,7 +169,7 @@ DECLARED_DRIVE_REL: tuple[float, float] = (0.2, 5.0)
 """Bounds of a declared gain of the bench's speed loop (``drive.speed_gain_nm_s_rad``,
 ``drive.integral_gain_nm_rad``; not in :data:`DECLARED`, a user adds them with ``hmt-mj
 diagnose --declare``) relative to its nominal value: the nominal gains are assumptions
-(``DriveParams``), and on shared/bench-cases the integral gain comes out near 0.3× nominal
+(``DriveParams``), and on shared/bench-cases the integral gain comes out at 0.35-0.4× nominal
 (docs/diagnosis.md, "The bench's speed loop")."""
 
 
