@@ -423,10 +423,11 @@ class VehicleParams(ParamsBase):
                                        "1", lo=0.0, lo_open=True)
     wheel_inertia_kgm2: float = sourced(0.0, "assumed: included in the mass", "kg·m²", lo=0.0)
     rig_inertia_scale: float = sourced(
-        1.0, "measured per rig: a dynamometer emulates the vehicle inertia its run declares "
-        "(`rig.vehicle_inertia_kgm2`) to within its own tolerance (INDEX.md of "
-        "shared/bench-cases: J_veh_scale, 2-5 %); 1 = as declared. A replay of a bench run "
-        "emulates that run's declared inertia times this; a simulation of our own rig ignores it",
+        1.0, "assumed: 1, the dynamometer emulates exactly the vehicle inertia its run declares "
+        "(`rig.vehicle_inertia_kgm2`); a real rig does so to within its own tolerance (INDEX.md "
+        "of shared/bench-cases: J_veh_scale, 2-5 %), which a calibration may declare. A replay "
+        "of a bench run emulates that run's declared inertia times this; a simulation of our "
+        "own rig ignores it",
         "1", lo=0.0, lo_open=True)
 
     @property

@@ -117,8 +117,9 @@ replay's default comparison (:func:`compare`): only where a user names them."""
 FIT_CHANNELS: tuple[str, ...] = OUTPUT_CHANNELS + REPLAYED_INPUTS
 """Every channel a calibration or a diagnosis can fit, in the order their tables use."""
 
+_REPLAYED_SPECS = tuple(s for s in CHANNELS if s.si_name in REPLAYED_INPUTS)
 _REPLAYED_BY_NAME: Mapping[str, str] = {
-    n: s.si_name for s in CHANNELS if s.si_name in REPLAYED_INPUTS for n in (s.column, s.si_name)}
+    n: s.si_name for s in _REPLAYED_SPECS for n in (s.column, s.si_name)}
 
 
 def fit_si_name(name: str, label: str) -> str:
@@ -131,7 +132,7 @@ def fit_si_name(name: str, label: str) -> str:
     try:
         return output_si_name(name, label)
     except InputError as exc:
-        cols = ", ".join(s.column for s in CHANNELS if s.si_name in REPLAYED_INPUTS)
+        cols = ", ".join(s.column for s in _REPLAYED_SPECS)
         raise InputError(f"{exc}; of the inputs, {cols} can be fitted too (the replay's speed "
                          "loop makes it the model's own)") from None
 
