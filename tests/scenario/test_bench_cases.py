@@ -89,7 +89,9 @@ NOT_YET = {"hsu_leak_growth": (
     "declared set refitted to it fits 3.8-6 % worse than a constant coefficient (6 % with the "
     "rig's inertia at its truth): it gives the bench's speed step at the 300 N·m lock-up, and "
     "the model's torque after the lock-up does not take that step the bench's way (stop 29). "
-    "docs/diagnosis.md")}
+    "With the HSU motor's drag declared too, the true growth fits 0.24 % better than the "
+    "constant and recovers C_L0 within 1 %, a twentieth of the 5 % held-out gain the rule asks: "
+    "these runs carry too little of its evidence (stop 30). docs/diagnosis.md")}
 """Cases the diagnosis does not get right yet, and why (strict: a pass is reported)."""
 
 
