@@ -86,7 +86,7 @@ NOT_YET = {"hsu_leak_growth": (
     "86 bar) shows only at each shift's kiss and lock-up. On our own model as the plant the "
     "same runs name it (test_diagnose.py::test_leak_growth_of_the_bench_strength); here "
     "hsu_leakage_pressure's compensated screen loses 15 %, and the true growth with the "
-    "declared set refitted to it fits 3.8-6 % worse than a constant coefficient (6 % with the "
+    "declared set refitted to it fits 3.4-6 % worse than a constant coefficient (6 % with the "
     "rig's inertia at its truth): it gives the bench's speed step at the 300 N·m lock-up, and "
     "the model's torque after the lock-up does not take that step the bench's way (stop 29). "
     "With the HSU motor's drag declared too, the true growth fits 0.24 % better than the "
